@@ -1,0 +1,1 @@
+//! bip_model (placeholder: the owner of this crate writes it).

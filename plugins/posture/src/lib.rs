@@ -1,0 +1,1 @@
+//! bip_posture (placeholder: the owner of this crate writes it).

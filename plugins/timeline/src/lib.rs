@@ -1,0 +1,1 @@
+//! bip_timeline (placeholder: the owner of this crate writes it).

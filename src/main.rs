@@ -1,0 +1,69 @@
+//! bipmirror: capture a walking person, reconstruct their posture on the BIP2000 biped, mirror it
+//! live, record, scrub and simulate. This file only parses the command line and dispatches; each
+//! subcommand lives in its own module under `cli/` (and the window in `app/`).
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "bipmirror", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    /// Options of the live mirror when no subcommand is given.
+    #[command(flatten)]
+    live: cli::gui::LiveArgs,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Mirror a live device (or the built-in emulated subject) in a window.
+    Live(cli::gui::LiveArgs),
+    /// Open a recording (C3D, TRC, CSV or a saved session) in the window.
+    View(cli::gui::ViewArgs),
+    /// Run the live pipeline without a window for a given time and print statistics.
+    Run(cli::headless::RunArgs),
+    /// Solve the posture of every frame of a recording.
+    Solve(cli::solve::SolveArgs),
+    /// Reproduce the numerical study of the 2002 report on the synthetic subject.
+    Study(cli::study::StudyArgs),
+    /// Model tools (URDF export).
+    Model(cli::model::ModelArgs),
+    /// A virtual NDI tracker on a pseudo-terminal or serial port.
+    Emulate(cli::serial::EmulateArgs),
+    /// Record a live device to C3D (through a crash-safe journal).
+    Record(cli::serial::RecordArgs),
+    /// Turn the journal of an interrupted recording into a C3D file.
+    Recover(cli::files::RecoverArgs),
+    /// Describe a recording (header, rate, units, labels, missing markers, events).
+    Inspect(cli::files::InspectArgs),
+    /// Convert between C3D, TRC and CSV (by extension).
+    Convert(cli::files::ConvertArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => cli::gui::live(cli.live),
+        Some(Command::Live(a)) => cli::gui::live(a),
+        Some(Command::View(a)) => cli::gui::view(a),
+        Some(Command::Run(a)) => cli::headless::run(a),
+        Some(Command::Solve(a)) => cli::solve::run(a),
+        Some(Command::Study(a)) => cli::study::run(a),
+        Some(Command::Model(a)) => cli::model::run(a),
+        Some(Command::Emulate(a)) => cli::serial::emulate(a),
+        Some(Command::Record(a)) => cli::serial::record(a),
+        Some(Command::Recover(a)) => cli::files::recover(a),
+        Some(Command::Inspect(a)) => cli::files::inspect(a),
+        Some(Command::Convert(a)) => cli::files::convert(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("bipmirror: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
