@@ -11,6 +11,12 @@
 //! assert_eq!(frame.visible(), 0);
 //! ```
 
+pub mod files;
 pub mod frame;
+pub mod ndi;
+pub mod recorder;
+pub mod synthetic;
+#[cfg(feature = "bevy")]
+pub mod plugin;
 
 pub use frame::{FrameFlags, MarkerFrame};

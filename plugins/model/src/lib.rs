@@ -1,1 +1,3 @@
-//! bip_model (placeholder: the owner of this crate writes it).
+//! bip_model (placeholder lib.rs: the model helper owns this file; keep the plugin line).
+#[cfg(feature = "bevy")]
+pub mod plugin;

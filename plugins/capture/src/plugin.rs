@@ -1,0 +1,1 @@
+//! Bevy plugin of bip_capture (placeholder: owned by the app helper).

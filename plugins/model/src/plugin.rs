@@ -1,0 +1,1 @@
+//! Bevy plugin of bip_model (placeholder: owned by the app helper).

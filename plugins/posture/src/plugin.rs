@@ -1,0 +1,1 @@
+//! Bevy plugin of bip_posture (placeholder: owned by the app helper).

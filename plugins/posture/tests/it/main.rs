@@ -1,0 +1,3 @@
+//! Integration tests of bip_posture: one binary, one module per area.
+mod solver;
+mod study;
