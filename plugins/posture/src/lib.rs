@@ -1,5 +1,5 @@
-//! bip_posture (placeholder lib.rs: the solver helper owns this file; keep `pub mod study;`
-//! and the plugin line).
+//! bip_posture (work in progress).
+pub mod qp;
 pub mod study;
 #[cfg(feature = "bevy")]
 pub mod plugin;

@@ -1,3 +1,4 @@
 //! Integration tests of bip_posture: one binary, one module per area.
+mod qp;
 mod solver;
 mod study;
