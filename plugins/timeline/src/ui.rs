@@ -1,0 +1,327 @@
+//! egui widgets of the timeline: the transport bar (play/pause, step, home/end, live, speed,
+//! loop range, scrub slider) and the plots under it (chosen joint angles, residual RMS, rank)
+//! with the playhead as a cursor; clicking a plot seeks. Widgets never change the playhead:
+//! they push [`PlayheadCommand`]s that the caller applies.
+
+use crate::Timeline;
+use crate::playhead::{LoopMode, PlayState, PlayheadCommand};
+use crate::store::Channel;
+use egui_plot::{Line, Plot, PlotPoints, VLine};
+
+const SPEEDS: [(f64, &str); 5] = [
+    (0.25, "¼×"),
+    (0.5, "½×"),
+    (1.0, "1×"),
+    (2.0, "2×"),
+    (4.0, "4×"),
+];
+
+/// The transport bar and scrub slider.
+pub fn transport_bar(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<PlayheadCommand>) {
+    let span = timeline.span();
+    let current = timeline.current();
+    let playhead = &timeline.playhead;
+    ui.horizontal(|ui| {
+        if ui.button("⏮").on_hover_text("first frame (Home)").clicked() {
+            out.push(PlayheadCommand::Home);
+        }
+        if ui
+            .button("⏪")
+            .on_hover_text("one frame back (←)")
+            .clicked()
+        {
+            out.push(PlayheadCommand::StepBack);
+        }
+        let playing = playhead.state() != PlayState::Paused;
+        if ui
+            .button(if playing { "⏸" } else { "▶" })
+            .on_hover_text("play / pause (space)")
+            .clicked()
+        {
+            out.push(PlayheadCommand::TogglePlayPause);
+        }
+        if ui
+            .button("⏩")
+            .on_hover_text("one frame forward (→)")
+            .clicked()
+        {
+            out.push(PlayheadCommand::StepForward);
+        }
+        if ui.button("⏭").on_hover_text("last frame (End)").clicked() {
+            out.push(PlayheadCommand::End);
+        }
+        if span.growing {
+            let live = playhead.state() == PlayState::Following;
+            let text = egui::RichText::new("● LIVE").color(if live {
+                egui::Color32::RED
+            } else {
+                egui::Color32::GRAY
+            });
+            if ui
+                .button(text)
+                .on_hover_text("follow the newest frame (L)")
+                .clicked()
+            {
+                out.push(PlayheadCommand::Follow);
+            }
+        }
+        ui.separator();
+        let speed_text = SPEEDS
+            .iter()
+            .find(|s| s.0 == playhead.speed())
+            .map_or("?", |s| s.1);
+        egui::ComboBox::from_id_salt("timeline-speed")
+            .selected_text(speed_text)
+            .width(50.0)
+            .show_ui(ui, |ui| {
+                for (s, label) in SPEEDS {
+                    if ui.selectable_label(playhead.speed() == s, label).clicked() {
+                        out.push(PlayheadCommand::SetSpeed(s));
+                    }
+                }
+            });
+        ui.separator();
+        loop_controls(ui, timeline, current, out);
+        ui.separator();
+        match (current, current.and_then(|i| timeline.store.raw(i))) {
+            (Some(i), Some(raw)) => ui.monospace(format!(
+                "frame {:>7} / {:<7} t = {:>9.3} s  #{}",
+                i,
+                span.len.saturating_sub(1),
+                raw.time,
+                raw.frame_no
+            )),
+            _ => ui.monospace("no frame yet"),
+        };
+        let behind = span.len - timeline.store.solved();
+        if behind > 0 {
+            ui.label(
+                egui::RichText::new(format!("solving: {behind} to go"))
+                    .color(egui::Color32::YELLOW),
+            );
+        }
+    });
+    if let Some(mut i) = current {
+        ui.spacing_mut().slider_width = (ui.available_width() - 20.0).max(100.0);
+        let last = span.len.saturating_sub(1);
+        if ui
+            .add(egui::Slider::new(&mut i, 0..=last).show_value(false))
+            .changed()
+        {
+            out.push(PlayheadCommand::Seek(i));
+        }
+    }
+}
+
+fn loop_controls(
+    ui: &mut egui::Ui,
+    timeline: &Timeline,
+    current: Option<usize>,
+    out: &mut Vec<PlayheadCommand>,
+) {
+    let playhead = &timeline.playhead;
+    let sel = playhead.selection();
+    if let Some(i) = current {
+        if ui
+            .button("[")
+            .on_hover_text("loop range starts here")
+            .clicked()
+        {
+            let end = sel
+                .map_or(timeline.span().len.saturating_sub(1), |s| s.1)
+                .max(i);
+            out.push(PlayheadCommand::SetSelection(Some((i, end))));
+        }
+        if ui
+            .button("]")
+            .on_hover_text("loop range ends here")
+            .clicked()
+        {
+            let start = sel.map_or(0, |s| s.0).min(i);
+            out.push(PlayheadCommand::SetSelection(Some((start, i))));
+        }
+    }
+    let mut looping = playhead.loop_mode() != LoopMode::Off;
+    if ui.checkbox(&mut looping, "loop").changed() {
+        let mode = match (looping, sel) {
+            (false, _) => LoopMode::Off,
+            (true, Some(_)) => LoopMode::Selection,
+            (true, None) => LoopMode::All,
+        };
+        out.push(PlayheadCommand::SetLoopMode(mode));
+    }
+    if let Some((a, b)) = sel {
+        ui.label(format!("{a}–{b}"));
+        if ui
+            .small_button("×")
+            .on_hover_text("clear the loop range")
+            .clicked()
+        {
+            out.push(PlayheadCommand::SetSelection(None));
+        }
+    }
+}
+
+/// What the plots show, and their reusable point buffers.
+pub struct PlotPanel {
+    /// Names of the plottable coordinates (index = coordinate).
+    pub q_names: Vec<String>,
+    /// Coordinates plotted as joint angles (degrees).
+    pub chosen: Vec<usize>,
+    /// Width of the time window around the playhead (s).
+    pub window_s: f64,
+    buffer: Vec<[f64; 2]>,
+}
+
+impl PlotPanel {
+    pub fn new(q_names: Vec<String>, chosen: Vec<usize>) -> Self {
+        PlotPanel {
+            q_names,
+            chosen,
+            window_s: 10.0,
+            buffer: Vec::new(),
+        }
+    }
+
+    /// The joint picker and the three plots (angles, residual, rank), stacked and linked in time.
+    pub fn show(&mut self, ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<PlayheadCommand>) {
+        let Some(i) = timeline.current() else { return };
+        let store = &timeline.store;
+        let t_now = store.time(i).unwrap_or(0.0);
+        let (t0, t1) = if timeline.span().growing && i + 1 == store.len() {
+            (t_now - self.window_s, t_now)
+        } else {
+            (t_now - self.window_s / 2.0, t_now + self.window_s / 2.0)
+        };
+        let range =
+            store.index_at_time(t0).unwrap_or(0)..store.index_at_time(t1).map_or(0, |k| k + 1);
+        self.joint_picker(ui);
+        let height = ((ui.available_height() - 10.0) / 3.0).max(40.0);
+        let colours = [
+            egui::Color32::LIGHT_BLUE,
+            egui::Color32::LIGHT_RED,
+            egui::Color32::LIGHT_GREEN,
+            egui::Color32::GOLD,
+        ];
+        let mut lines = Vec::with_capacity(self.chosen.len());
+        for (k, &q) in self.chosen.iter().enumerate() {
+            store.series(Channel::Q(q), range.clone(), 800, &mut self.buffer);
+            let deg: Vec<[f64; 2]> = self
+                .buffer
+                .iter()
+                .map(|p| [p[0], p[1].to_degrees()])
+                .collect();
+            let name = self
+                .q_names
+                .get(q)
+                .cloned()
+                .unwrap_or_else(|| format!("q{}", q + 1));
+            lines.push(Line::new(name, PlotPoints::from(deg)).color(colours[k % colours.len()]));
+        }
+        self.plot(
+            ui,
+            "angles (°)",
+            height,
+            (t0, t1),
+            t_now,
+            lines,
+            timeline,
+            out,
+        );
+        store.series(Channel::ResidualRms, range.clone(), 800, &mut self.buffer);
+        let mm: Vec<[f64; 2]> = self.buffer.iter().map(|p| [p[0], p[1] * 1000.0]).collect();
+        let residual =
+            Line::new("residual RMS (mm)", PlotPoints::from(mm)).color(egui::Color32::ORANGE);
+        self.plot(
+            ui,
+            "residual (mm)",
+            height,
+            (t0, t1),
+            t_now,
+            vec![residual],
+            timeline,
+            out,
+        );
+        store.series(Channel::Rank, range, 800, &mut self.buffer);
+        let rank =
+            Line::new("rank", PlotPoints::from(self.buffer.clone())).color(egui::Color32::WHITE);
+        self.plot(
+            ui,
+            "rank",
+            height,
+            (t0, t1),
+            t_now,
+            vec![rank],
+            timeline,
+            out,
+        );
+    }
+
+    fn joint_picker(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.label("joints:");
+            let mut remove = None;
+            for (k, &q) in self.chosen.iter().enumerate() {
+                let name = self.q_names.get(q).map_or("?", String::as_str);
+                if ui.small_button(format!("{name} ×")).clicked() {
+                    remove = Some(k);
+                }
+            }
+            if let Some(k) = remove {
+                self.chosen.remove(k);
+            }
+            egui::ComboBox::from_id_salt("plot-add-joint")
+                .selected_text("+ add")
+                .show_ui(ui, |ui| {
+                    for (q, name) in self.q_names.iter().enumerate() {
+                        if !self.chosen.contains(&q) && ui.selectable_label(false, name).clicked() {
+                            self.chosen.push(q);
+                        }
+                    }
+                });
+            ui.add(
+                egui::Slider::new(&mut self.window_s, 1.0..=120.0)
+                    .logarithmic(true)
+                    .text("s window"),
+            );
+        });
+    }
+
+    fn plot(
+        &self,
+        ui: &mut egui::Ui,
+        id: &str,
+        height: f32,
+        (t0, t1): (f64, f64),
+        t_now: f64,
+        lines: Vec<Line<'static>>,
+        timeline: &Timeline,
+        out: &mut Vec<PlayheadCommand>,
+    ) {
+        let response = Plot::new(id)
+            .height(height)
+            .y_axis_label(id)
+            .y_axis_min_width(40.0)
+            .link_axis("timeline-plots", [true, false])
+            .link_cursor("timeline-plots", [true, false])
+            .allow_drag(false)
+            .allow_zoom(false)
+            .allow_scroll(false)
+            .allow_boxed_zoom(false)
+            .allow_double_click_reset(false)
+            .show(ui, |plot_ui| {
+                plot_ui.set_plot_bounds_x(t0..=t1);
+                for line in lines {
+                    plot_ui.line(line);
+                }
+                plot_ui.vline(VLine::new("playhead", t_now).color(egui::Color32::RED));
+                plot_ui.pointer_coordinate()
+            });
+        if response.response.clicked()
+            && let Some(p) = response.inner
+            && let Some(k) = timeline.store.index_at_time(p.x)
+        {
+            out.push(PlayheadCommand::Seek(k));
+        }
+    }
+}
