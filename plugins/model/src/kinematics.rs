@@ -1,0 +1,147 @@
+//! Forward kinematics, point positions, the analytic point Jacobian and the centre of mass.
+//!
+//! Frame j is placed on its antecedent p by `T = Rot_x(α)·Trans_x(r)·Rot_z(θ)·Trans_z(λ)`, so
+//! `R_j = R_p·Rx(α)·Rz(θ)` and `o_j = o_p + r·x_p + λ·z_j`. For a point P moving with a frame
+//! below j: `∂P/∂θ_j = z_j × (P − o_j)`, `∂P/∂λ_j = z_j`, `∂P/∂r_j = x_p`, and a local
+//! coordinate c of P on its frame f gives `∂P/∂local_c = R_f e_c`. Each of these is spread over
+//! q by the affine coefficients of the table; only ancestors of the point's frame contribute.
+
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use crate::affine::Affine;
+use crate::body_point::BodyPoint;
+use crate::model::Model;
+use crate::{NQ, Q};
+
+/// Per-user workspace of a [`Model`]: the world pose of every frame after
+/// [`Model::forward_kinematics`]. Sized once by [`Model::new_data`].
+#[derive(Clone, Debug)]
+pub struct Data {
+    pose: Vec<Isometry3<f64>>,
+    rot: Vec<Matrix3<f64>>,
+}
+
+impl Data {
+    pub(crate) fn new(n_frames: usize) -> Self {
+        Self {
+            pose: vec![Isometry3::identity(); n_frames],
+            rot: vec![Matrix3::identity(); n_frames],
+        }
+    }
+
+    /// World pose of frame `j` (HuMAnS frame number, 0 = world).
+    pub fn frame_pose(&self, j: usize) -> &Isometry3<f64> {
+        &self.pose[j]
+    }
+
+    /// World rotation matrix of frame `j` (columns: its x, y, z axes in world).
+    pub fn frame_rotation(&self, j: usize) -> &Matrix3<f64> {
+        &self.rot[j]
+    }
+
+    /// World position of the origin of frame `j`.
+    pub fn frame_origin(&self, j: usize) -> Vector3<f64> {
+        self.pose[j].translation.vector
+    }
+}
+
+#[inline]
+fn spread(row: &mut [[f64; NQ]], a: &Affine, d: &Vector3<f64>) {
+    for &(i, k) in a.terms() {
+        for c in 0..3 {
+            row[c][i] += k * d[c];
+        }
+    }
+}
+
+impl Model {
+    /// World pose of every frame at `q` into `data` (no allocation).
+    ///
+    /// # Panics
+    /// If `data` was made by a model with another number of frames.
+    pub fn forward_kinematics(&self, data: &mut Data, q: &Q) {
+        assert_eq!(
+            data.pose.len(),
+            self.frames.len(),
+            "Data belongs to another model"
+        );
+        for j in 1..self.frames.len() {
+            let f = &self.frames[j];
+            let p = f.parent;
+            let local =
+                f.alpha_rot * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), f.theta.eval(q));
+            let rotation = data.pose[p].rotation * local;
+            let rm = *rotation.to_rotation_matrix().matrix();
+            let origin = data.pose[p].translation.vector
+                + data.rot[p].column(0) * f.r.eval(q)
+                + rm.column(2) * f.lambda.eval(q);
+            data.pose[j] = Isometry3::from_parts(Translation3::from(origin), rotation);
+            data.rot[j] = rm;
+        }
+    }
+
+    /// World position of `p` (after [`Model::forward_kinematics`] at the same `q`).
+    pub fn point_position(&self, data: &Data, q: &Q, p: &BodyPoint) -> Point3<f64> {
+        Point3::from(data.pose[p.frame].translation.vector + data.rot[p.frame] * p.local_at(q))
+    }
+
+    /// Positions of `pts` and their 3m × 25 Jacobian (row `3i + c` = ∂pos_i[c]/∂q), after
+    /// [`Model::forward_kinematics`] at the same `q`. No allocation.
+    ///
+    /// # Panics
+    /// If `pos.len() != pts.len()` or `jac.len() != 3 * pts.len()`.
+    pub fn points_jacobian(
+        &self,
+        data: &Data,
+        q: &Q,
+        pts: &[BodyPoint],
+        pos: &mut [Point3<f64>],
+        jac: &mut [[f64; NQ]],
+    ) {
+        assert_eq!(pos.len(), pts.len(), "one position per point");
+        assert_eq!(jac.len(), 3 * pts.len(), "three Jacobian rows per point");
+        for (i, pt) in pts.iter().enumerate() {
+            let p = self.point_position(data, q, pt);
+            pos[i] = p;
+            let rows = &mut jac[3 * i..3 * i + 3];
+            for row in rows.iter_mut() {
+                *row = [0.0; NQ];
+            }
+            let rf = &data.rot[pt.frame];
+            for (c, a) in pt.local().iter().enumerate() {
+                spread(rows, a, &rf.column(c).into_owned());
+            }
+            let mut j = pt.frame;
+            while j != 0 {
+                let f = &self.frames[j];
+                let z = data.rot[j].column(2).into_owned();
+                if !f.theta.is_constant() {
+                    spread(
+                        rows,
+                        &f.theta,
+                        &z.cross(&(p.coords - data.pose[j].translation.vector)),
+                    );
+                }
+                if !f.lambda.is_constant() {
+                    spread(rows, &f.lambda, &z);
+                }
+                if !f.r.is_constant() {
+                    spread(rows, &f.r, &data.rot[f.parent].column(0).into_owned());
+                }
+                j = f.parent;
+            }
+        }
+    }
+
+    /// Whole-body centre of mass in world (after [`Model::forward_kinematics`]).
+    pub fn center_of_mass(&self, data: &Data) -> Point3<f64> {
+        let first_moment = self
+            .frames
+            .iter()
+            .enumerate()
+            .fold(Vector3::zeros(), |acc, (j, f)| {
+                acc + (data.pose[j].translation.vector + data.rot[j] * f.body.com) * f.body.mass
+            });
+        Point3::from(first_moment / self.total_mass)
+    }
+}
