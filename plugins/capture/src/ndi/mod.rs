@@ -1,1 +1,17 @@
-//! (placeholder: owned by the ndi helper)
+//! The NDI Combined API (CAPI) over a serial line: protocol, driver, labelling and emulator.
+//!
+//! - [`crc`], [`command`], [`reply`], [`decoder`], [`bx`], [`tx`]: the wire protocol, pure and
+//!   allocation-free on the per-frame path.
+//! - [`tracker`]: the host driver ([`Tracker`]) over `serialport`, with its reader thread.
+//! - [`labelling`]: labels unlabelled (stray) markers from predicted positions.
+//! - [`emulator`]: a virtual CAPI tracker streaming a [`emulator::FrameFeed`].
+//!
+//! See `docs/protocol.md` for the exchange and the figures measured.
+
+pub mod bx;
+pub mod command;
+pub mod crc;
+pub mod decoder;
+pub mod labelling;
+pub mod reply;
+pub mod tx;

@@ -1,0 +1,261 @@
+//! Labels unlabelled (stray) markers by assigning them to predicted marker positions.
+//!
+//! The assignment minimises the total squared distance (Hungarian / Jonker-Volgenant shortest
+//! augmenting paths on a square cost matrix padded with "unassigned" columns), so a stray
+//! farther than the gate from every prediction stays unassigned (a ghost), and two strays that
+//! could be exchanged at almost no cost are rejected as an ambiguous swap. Sizes are bounded
+//! by [`MAX_LABELS`]; the workspace is fixed-size (on the stack or in the caller's struct) and
+//! the call allocates nothing.
+
+use nalgebra::Point3;
+
+/// Most predictions and strays handled per call.
+pub const MAX_LABELS: usize = 64;
+const N: usize = 2 * MAX_LABELS;
+
+/// Outcome of one labelling.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LabelCounts {
+    /// Predictions that received a stray.
+    pub assigned: usize,
+    /// Strays assigned to no prediction (outside every gate): ghosts.
+    pub ghosts: usize,
+    /// Assignments withdrawn because exchanging two of them cost almost nothing.
+    pub swaps_rejected: usize,
+    /// Input beyond [`MAX_LABELS`] that was ignored.
+    pub truncated: usize,
+}
+
+/// Fixed-capacity workspace of [`label_by_prediction`].
+pub struct Labeller {
+    cost: [[f64; N]; N],
+    u: [f64; N + 1],
+    v: [f64; N + 1],
+    way: [usize; N + 1],
+    col_row: [usize; N + 1],
+    min_v: [f64; N + 1],
+    used: [bool; N + 1],
+    /// Fraction of the gate below which an exchange of two assignments is "almost free".
+    pub swap_margin: f64,
+}
+
+impl Default for Labeller {
+    fn default() -> Self {
+        Labeller {
+            cost: [[0.0; N]; N],
+            u: [0.0; N + 1],
+            v: [0.0; N + 1],
+            way: [0; N + 1],
+            col_row: [0; N + 1],
+            min_v: [0.0; N + 1],
+            used: [false; N + 1],
+            swap_margin: 0.2,
+        }
+    }
+}
+
+impl Labeller {
+    /// Assigns each prediction (a label; `None` = no prediction) at most one stray within
+    /// `gate_m`. `assignment[i]` receives the index of the stray given label `i`.
+    pub fn label(
+        &mut self,
+        predicted: &[Option<Point3<f64>>],
+        stray: &[Point3<f64>],
+        gate_m: f64,
+        assignment: &mut [Option<usize>],
+    ) -> LabelCounts {
+        let np = predicted.len().min(MAX_LABELS).min(assignment.len());
+        let ns = stray.len().min(MAX_LABELS);
+        let mut counts = LabelCounts {
+            truncated: predicted.len() - np + stray.len() - ns,
+            ..Default::default()
+        };
+        assignment.iter_mut().for_each(|a| *a = None);
+        let gate2 = gate_m * gate_m;
+        // Rows: strays + dummy rows; columns: predictions + one "ghost" column per stray.
+        // Cost of gating out is gate², so a pair is used only when it beats leaving both free.
+        let n = np + ns;
+        let big = 1e6 * gate2.max(1e-12);
+        for r in 0..n {
+            for c in 0..n {
+                self.cost[r][c] = match (r < ns, c < np) {
+                    (true, true) => match predicted[c] {
+                        Some(p) => {
+                            let d2 = (stray[r] - p).norm_squared();
+                            if d2 <= gate2 { d2 } else { big }
+                        }
+                        None => big,
+                    },
+                    (true, false) => gate2,
+                    (false, true) => gate2,
+                    (false, false) => 0.0,
+                };
+            }
+        }
+        self.solve(n);
+        // col_row[c + 1] = row (1-based) assigned to column c.
+        for c in 0..np {
+            let r = self.col_row[c + 1] - 1;
+            if r < ns && self.cost[r][c] < big {
+                assignment[c] = Some(r);
+            }
+        }
+        // Ambiguous swaps: two assignments whose exchange costs less than margin·gate².
+        let margin = self.swap_margin * gate2;
+        for a in 0..np {
+            for b in a + 1..np {
+                let (Some(ra), Some(rb)) = (assignment[a], assignment[b]) else {
+                    continue;
+                };
+                let now = self.cost[ra][a] + self.cost[rb][b];
+                let swapped = self.cost[rb][a] + self.cost[ra][b];
+                if swapped < big && swapped - now < margin {
+                    assignment[a] = None;
+                    assignment[b] = None;
+                    counts.swaps_rejected += 2;
+                }
+            }
+        }
+        counts.assigned = assignment[..np].iter().filter(|a| a.is_some()).count();
+        // Strays assigned to nothing and not withdrawn by the swap test: ghosts.
+        counts.ghosts = (ns - counts.assigned).saturating_sub(counts.swaps_rejected);
+        counts
+    }
+
+    /// Hungarian algorithm (shortest augmenting paths, O(n³)) on `cost[..n][..n]`.
+    fn solve(&mut self, n: usize) {
+        self.u[..=n].fill(0.0);
+        self.v[..=n].fill(0.0);
+        self.col_row[..=n].fill(0);
+        self.way[..=n].fill(0);
+        for i in 1..=n {
+            self.col_row[0] = i;
+            let mut j0 = 0;
+            self.min_v[..=n].fill(f64::INFINITY);
+            self.used[..=n].fill(false);
+            loop {
+                self.used[j0] = true;
+                let i0 = self.col_row[j0];
+                let mut delta = f64::INFINITY;
+                let mut j1 = 0;
+                for j in 1..=n {
+                    if !self.used[j] {
+                        let cur = self.cost[i0 - 1][j - 1] - self.u[i0] - self.v[j];
+                        if cur < self.min_v[j] {
+                            self.min_v[j] = cur;
+                            self.way[j] = j0;
+                        }
+                        if self.min_v[j] < delta {
+                            delta = self.min_v[j];
+                            j1 = j;
+                        }
+                    }
+                }
+                for j in 0..=n {
+                    if self.used[j] {
+                        self.u[self.col_row[j]] += delta;
+                        self.v[j] -= delta;
+                    } else {
+                        self.min_v[j] -= delta;
+                    }
+                }
+                j0 = j1;
+                if self.col_row[j0] == 0 {
+                    break;
+                }
+            }
+            loop {
+                let j1 = self.way[j0];
+                self.col_row[j0] = self.col_row[j1];
+                j0 = j1;
+                if j0 == 0 {
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// One-shot form of [`Labeller::label`]: `assignment[i]` = stray given to prediction `i`.
+pub fn label_by_prediction(
+    predicted: &[Option<Point3<f64>>],
+    stray: &[Point3<f64>],
+    gate_m: f64,
+    assignment: &mut [Option<usize>],
+) -> LabelCounts {
+    Labeller::default().label(predicted, stray, gate_m, assignment)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(x: f64, y: f64, z: f64) -> Point3<f64> {
+        Point3::new(x, y, z)
+    }
+
+    #[test]
+    fn optimal_not_greedy() {
+        // Greedy would give stray 0 to prediction 0 (distance 0.01) and leave prediction 1 far.
+        let pred = [Some(p(0.0, 0.0, 0.0)), Some(p(0.05, 0.0, 0.0))];
+        let stray = [p(0.04, 0.0, 0.0), p(-0.02, 0.0, 0.0)];
+        let mut a = [None; 2];
+        let c = Labeller {
+            swap_margin: 0.0,
+            ..Default::default()
+        }
+        .label(&pred, &stray, 0.1, &mut a);
+        assert_eq!(a, [Some(1), Some(0)]);
+        assert_eq!(c.assigned, 2);
+    }
+
+    #[test]
+    fn ghosts_are_gated_out_and_counted() {
+        let pred = [Some(p(0.0, 0.0, 0.0)), Some(p(1.0, 0.0, 0.0)), None];
+        let stray = [p(1.01, 0.0, 0.0), p(0.5, 0.5, 0.0), p(0.0, 0.01, 0.0)];
+        let mut a = [None; 3];
+        let c = label_by_prediction(&pred, &stray, 0.05, &mut a);
+        assert_eq!(a, [Some(2), Some(0), None]);
+        assert_eq!((c.assigned, c.ghosts, c.swaps_rejected), (2, 1, 0));
+    }
+
+    #[test]
+    fn ambiguous_swaps_are_rejected() {
+        // Two predictions 2 mm apart, two strays between them: either labelling fits.
+        let pred = [Some(p(0.0, 0.0, 0.0)), Some(p(0.002, 0.0, 0.0))];
+        let stray = [p(0.0011, 0.0, 0.0), p(0.0009, 0.0, 0.0)];
+        let mut a = [None; 2];
+        let c = label_by_prediction(&pred, &stray, 0.03, &mut a);
+        assert_eq!(a, [None, None]);
+        assert_eq!(c.swaps_rejected, 2);
+        assert_eq!(c.ghosts, 0);
+    }
+
+    #[test]
+    fn a_permuted_set_is_recovered_exactly() {
+        let pred: Vec<_> = (0..19)
+            .map(|i| Some(p(0.1 * i as f64, (i % 3) as f64 * 0.2, 0.0)))
+            .collect();
+        let perm = [
+            7, 3, 18, 0, 11, 5, 2, 16, 9, 1, 14, 6, 12, 4, 17, 8, 13, 10, 15,
+        ];
+        let stray: Vec<_> = perm
+            .iter()
+            .map(|&i| pred[i].unwrap() + nalgebra::Vector3::new(0.004, -0.003, 0.002))
+            .collect();
+        let mut a = [None; 19];
+        let c = label_by_prediction(&pred, &stray, 0.03, &mut a);
+        for (k, &i) in perm.iter().enumerate() {
+            assert_eq!(a[i], Some(k));
+        }
+        assert_eq!((c.assigned, c.ghosts), (19, 0));
+    }
+
+    #[test]
+    fn empty_inputs() {
+        let mut a = [Some(3); 2];
+        let c = label_by_prediction(&[None, None], &[], 0.03, &mut a);
+        assert_eq!(a, [None, None]);
+        assert_eq!(c, LabelCounts::default());
+    }
+}
