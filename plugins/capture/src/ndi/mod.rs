@@ -8,10 +8,19 @@
 //!
 //! See `docs/protocol.md` for the exchange and the figures measured.
 
+pub mod assemble;
 pub mod bx;
 pub mod command;
 pub mod crc;
 pub mod decoder;
+pub mod emulator;
 pub mod labelling;
+pub mod link;
+pub mod tracker;
+
+pub use assemble::LabelMode;
+pub use emulator::{Emulator, EmulatorConfig, EmulatorHandle, FrameFeed};
+pub use labelling::label_by_prediction;
+pub use tracker::{DriverConfig, NdiError, ResetOp, Tracker, TrackerStats};
 pub mod reply;
 pub mod tx;
