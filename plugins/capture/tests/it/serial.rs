@@ -110,3 +110,192 @@ fn connects_and_streams_labelled_frames() {
     std::thread::sleep(Duration::from_millis(100));
     assert!(!emu.stats().tracking, "TSTOP sent on exit");
 }
+
+/// Streams `n` frames through a faulty emulator and returns the frames and driver statistics.
+fn stream_with(
+    faults: &str,
+    n: usize,
+    marker_mode: MarkerMode,
+    label_mode: LabelMode,
+) -> (
+    Vec<MarkerFrame>,
+    bip_capture::ndi::TrackerStats,
+    Vec<MarkerFrame>,
+) {
+    let (path, emu, feed) = emulator(
+        |c| {
+            c.device.faults = faults.parse::<Faults>().expect("faults");
+            c.device.markers = marker_mode;
+        },
+        600.0,
+    );
+    let cfg = DriverConfig {
+        label_mode,
+        ..driver(&emu)
+    };
+    let tracker = Tracker::connect(&path, &cfg).expect("connect");
+    let got = take(&tracker, n, Duration::from_secs(20));
+    (got, tracker.stop(), feed)
+}
+
+#[test]
+fn garbage_is_skipped_by_resync() {
+    let (got, s, feed) = stream_with("garbage=7", 150, MarkerMode::Tool, LabelMode::Identity);
+    assert_eq!(got.len(), 150);
+    assert_matches_feed(&got, &feed);
+    assert!(s.resyncs >= 10, "{s:?}");
+    assert_eq!(s.malformed, 0);
+}
+
+#[test]
+fn bad_crc_and_cut_replies_are_counted_and_streaming_goes_on() {
+    let (got, s, feed) = stream_with(
+        "bad-crc=9,cut=13",
+        150,
+        MarkerMode::Tool,
+        LabelMode::Identity,
+    );
+    assert_eq!(got.len(), 150);
+    assert_matches_feed(&got, &feed);
+    assert!(s.corrupt >= 10, "{s:?}");
+    assert_eq!(s.malformed, 0);
+}
+
+#[test]
+fn error_replies_are_device_errors_not_crc_failures() {
+    let (got, s, _) = stream_with("error=5", 100, MarkerMode::Tool, LabelMode::Identity);
+    assert_eq!(got.len(), 100);
+    assert!(s.device_errors >= 15, "{s:?}");
+    assert_eq!(s.corrupt, 0);
+}
+
+#[test]
+fn frame_number_gaps_are_counted_as_dropped() {
+    let (got, s, _) = stream_with("gap=10", 100, MarkerMode::Tool, LabelMode::Identity);
+    assert_eq!(got.len(), 100);
+    assert!(s.dropped >= 9, "{s:?}");
+    assert!(
+        got.iter()
+            .any(|f| f.flags.contains(bip_capture::FrameFlags::AFTER_GAP))
+    );
+}
+
+#[test]
+fn strays_are_labelled_by_prediction_with_ghosts_rejected() {
+    let (got, s, feed) = stream_with(
+        "ghost=3",
+        200,
+        MarkerMode::Stray,
+        LabelMode::Prediction { gate_m: 0.03 },
+    );
+    assert_eq!(got.len(), 200);
+    assert_matches_feed(&got[1..], &feed);
+    assert!(s.ghosts >= 50, "{s:?}");
+}
+
+#[test]
+fn swapped_tool_markers_are_relabelled_by_prediction() {
+    let (got, s, feed) = stream_with(
+        "swap=4",
+        200,
+        MarkerMode::Tool,
+        LabelMode::Prediction { gate_m: 0.03 },
+    );
+    assert_eq!(got.len(), 200);
+    assert_matches_feed(&got[1..], &feed);
+    assert!(s.identity_swaps >= 40, "{s:?}");
+}
+
+#[test]
+fn text_fallback_when_bx_is_unknown() {
+    let (path, emu, feed) = emulator(
+        |c| {
+            c.device.bx_supported = false;
+            c.device.markers = MarkerMode::Stray;
+        },
+        600.0,
+    );
+    let cfg = DriverConfig {
+        label_mode: LabelMode::Prediction { gate_m: 0.03 },
+        ..driver(&emu)
+    };
+    let tracker = Tracker::connect(&path, &cfg).expect("connect");
+    let got = take(&tracker, 50, Duration::from_secs(10));
+    assert_eq!(got.len(), 50);
+    let s = tracker.stop();
+    assert!(s.text_mode);
+    // TX resolution is 0.01 mm.
+    for f in &got[1..] {
+        let src = &feed[f.frame_no as usize % feed.len()];
+        for (a, b) in f.markers.iter().zip(&src.markers) {
+            if let (Some(a), Some(b)) = (a, b) {
+                assert!((a - b).norm() < 2e-5);
+            }
+        }
+    }
+}
+
+#[test]
+fn falls_back_to_a_slower_baud_rate_that_works() {
+    let (path, emu, _) = emulator(|c| c.device.max_baud = 230_400, 600.0);
+    let tracker = Tracker::connect(&path, &driver(&emu)).expect("connect");
+    assert_eq!(take(&tracker, 20, Duration::from_secs(10)).len(), 20);
+    let s = tracker.stop();
+    assert_eq!(s.baud, 230_400);
+    assert!(emu.stats().resets >= 2, "one reset per failed rate");
+}
+
+#[test]
+fn a_silent_device_is_detected_and_streaming_resumes() {
+    let (got, s, _) = stream_with("silence=40:700", 120, MarkerMode::Tool, LabelMode::Identity);
+    assert_eq!(got.len(), 120);
+    assert!(s.timeouts >= 1, "{s:?}");
+}
+
+/// Unplug on a pty: the emulator closes both ends, stays away for a while, then opens a new pty
+/// and re-points the symbolic link the driver opened (as udev does for /dev/serial/by-id).
+#[test]
+fn hang_up_reconnects_through_the_link() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let link = dir.path().join("ndi-tracker");
+    let (path, emu, feed) = emulator(
+        |c| {
+            c.link = Some(link.clone());
+            c.device.faults = "hangup=60".parse().expect("faults");
+        },
+        600.0,
+    );
+    assert_eq!(std::path::Path::new(&path), link);
+    let before = emu.path();
+    let tracker = Tracker::connect(&path, &driver(&emu)).expect("connect");
+    let got = take(&tracker, 200, Duration::from_secs(20));
+    let s = tracker.stop();
+    assert_eq!(got.len(), 200, "{s:?}");
+    assert_eq!(s.reconnects, 1, "{s:?}");
+    assert_ne!(emu.path(), before, "a new pty was offered");
+    assert_matches_feed(&got, &feed);
+}
+
+/// The full rate over a paced line: 400 frames/s of 19 tool markers at 1 228 739 baud (each BX
+/// reply is 286 bytes, 2.3 ms on the wire), device buffering as OAPI does: nothing lost.
+#[test]
+fn zero_lost_frames_at_full_rate_on_a_paced_line() {
+    let (path, emu, feed) = emulator(
+        |c| {
+            c.pace_bytes = true;
+            c.device.delivery = Delivery::Buffered(4096);
+        },
+        400.0,
+    );
+    let tracker = Tracker::connect(&path, &driver(&emu)).expect("connect");
+    let got = take(&tracker, 400, Duration::from_secs(20));
+    let s = tracker.stop();
+    assert_eq!(got.len(), 400);
+    assert_eq!(
+        (s.dropped, s.corrupt, s.overflow, s.timeouts),
+        (0, 0, 0, 0),
+        "{s:?}"
+    );
+    assert!(got.windows(2).all(|w| w[1].frame_no == w[0].frame_no + 1));
+    assert_matches_feed(&got, &feed);
+}
