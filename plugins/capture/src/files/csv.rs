@@ -1,0 +1,168 @@
+//! CSV marker tables: `time,<label>_x,<label>_y,<label>_z,…`, one row per frame, an empty cell
+//! for a missing marker. bipmirror writes model coordinates in metres; reading assumes the same
+//! unless [`ReadOptions`] says otherwise. The rate comes from the time column.
+
+use super::{Format, LabAxes, LengthUnit, ReadOptions, Recording, SourceInfo, labels};
+use crate::MarkerFrame;
+use std::fmt::Write as _;
+use std::sync::Arc;
+
+/// Errors of the CSV reader.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CsvError {
+    #[error("header: {reason}")]
+    BadHeader { reason: String },
+    #[error("line {line}, column {column}: {text:?} is not a number")]
+    BadNumber {
+        line: usize,
+        column: usize,
+        text: String,
+    },
+    #[error("cannot tell the frame rate: {reason}")]
+    NoRate { reason: String },
+    #[error(transparent)]
+    Axes(#[from] super::AxesError),
+}
+
+/// Reads a CSV table from memory.
+pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, CsvError> {
+    let text = String::from_utf8_lossy(bytes);
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines.next().ok_or_else(|| CsvError::BadHeader {
+        reason: "empty file".into(),
+    })?;
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    if cols.first().map(|c| c.eq_ignore_ascii_case("time")) != Some(true) {
+        return Err(CsvError::BadHeader {
+            reason: "first column must be `time`".into(),
+        });
+    }
+    if (cols.len() - 1) % 3 != 0 {
+        return Err(CsvError::BadHeader {
+            reason: format!(
+                "{} coordinate columns is not a multiple of 3",
+                cols.len() - 1
+            ),
+        });
+    }
+    let mut raw_labels = Vec::with_capacity((cols.len() - 1) / 3);
+    for triple in cols[1..].chunks(3) {
+        let base = triple[0]
+            .strip_suffix("_x")
+            .or_else(|| triple[0].strip_suffix("_X"));
+        let ok = base.is_some_and(|b| {
+            [("_y", "_Y", 1), ("_z", "_Z", 2)]
+                .iter()
+                .all(|(lo, up, k)| {
+                    triple[*k] == format!("{b}{lo}") || triple[*k] == format!("{b}{up}")
+                })
+        });
+        match (ok, base) {
+            (true, Some(b)) => raw_labels.push(b.to_string()),
+            _ => {
+                return Err(CsvError::BadHeader {
+                    reason: format!("columns {triple:?} are not <label>_x,<label>_y,<label>_z"),
+                });
+            }
+        }
+    }
+    let (unique, warnings) = labels::unique(&raw_labels);
+    let labels: Arc<[String]> = unique.into();
+    let (conversion, units_from, axes_from) =
+        opts.resolve(None, None, LengthUnit::M, LabAxes::MODEL)?;
+    let cell = |s: &str, line: usize, column: usize| -> Result<Option<f64>, CsvError> {
+        let s = s.trim();
+        if s.is_empty() || s.eq_ignore_ascii_case("nan") {
+            return Ok(None);
+        }
+        s.parse::<f64>()
+            .map(|v| v.is_finite().then_some(v))
+            .map_err(|_| CsvError::BadNumber {
+                line,
+                column,
+                text: s.chars().take(40).collect(),
+            })
+    };
+    let mut frames = Vec::new();
+    for (k, line) in lines {
+        let c: Vec<&str> = line.split(',').collect();
+        let t = cell(c[0], k + 1, 1)?.ok_or_else(|| CsvError::BadNumber {
+            line: k + 1,
+            column: 1,
+            text: c[0].into(),
+        })?;
+        let mut f = MarkerFrame::empty(labels.clone(), t, frames.len() as u64);
+        for (m, slot) in f.markers.iter_mut().enumerate() {
+            let mut xyz = [0.0; 3];
+            let mut present = true;
+            for (a, v) in xyz.iter_mut().enumerate() {
+                let col = 1 + 3 * m + a;
+                match c
+                    .get(col)
+                    .map(|s| cell(s, k + 1, col + 1))
+                    .transpose()?
+                    .flatten()
+                {
+                    Some(x) => *v = x,
+                    None => present = false,
+                }
+            }
+            *slot = if present {
+                conversion.to_model(xyz)
+            } else {
+                None
+            };
+        }
+        frames.push(f);
+    }
+    let rate = match (frames.first(), frames.last()) {
+        (Some(a), Some(b)) if frames.len() >= 2 && b.time > a.time => {
+            (frames.len() - 1) as f64 / (b.time - a.time)
+        }
+        _ => {
+            return Err(CsvError::NoRate {
+                reason: "need two rows with increasing times".into(),
+            });
+        }
+    };
+    let mut source = SourceInfo::model(Format::Csv);
+    source.conversion = conversion;
+    source.units_from = units_from;
+    source.axes_from = axes_from;
+    source.warnings = warnings;
+    Ok(Recording {
+        original_labels: raw_labels,
+        labels,
+        rate_hz: rate,
+        frames,
+        source,
+        events: Vec::new(),
+        analog: None,
+    })
+}
+
+/// Writes the table in model coordinates, metres.
+pub fn write(rec: &Recording) -> Vec<u8> {
+    let mut s = String::with_capacity(24 * (3 * rec.labels.len() + 1) * (rec.frames.len() + 1));
+    s.push_str("time");
+    for l in rec.labels.iter() {
+        let _ = write!(s, ",{l}_x,{l}_y,{l}_z");
+    }
+    s.push('\n');
+    for f in &rec.frames {
+        let _ = write!(s, "{}", f.time);
+        for p in &f.markers {
+            match p {
+                Some(p) => {
+                    let _ = write!(s, ",{},{},{}", p.x, p.y, p.z);
+                }
+                None => s.push_str(",,,"),
+            }
+        }
+        s.push('\n');
+    }
+    s.into_bytes()
+}

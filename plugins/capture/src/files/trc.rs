@@ -1,0 +1,216 @@
+//! OpenSim TRC marker files (tab-separated): `Units` in the header gives the length unit; the
+//! axes are OpenSim's (Y up, X forward) unless [`ReadOptions`] says otherwise. Empty or NaN
+//! cells are missing markers.
+
+use super::{
+    Format, LabAxes, LengthUnit, ReadOptions, Recording, SourceInfo, WriteOptions, labels,
+};
+use crate::MarkerFrame;
+use std::fmt::Write as _;
+use std::sync::Arc;
+
+/// Errors of the TRC reader.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum TrcError {
+    #[error("not a TRC file: {reason}")]
+    NotTrc { reason: String },
+    #[error("line {line}: header field {field} is missing or not a number ({text:?})")]
+    BadHeader {
+        line: usize,
+        field: String,
+        text: String,
+    },
+    #[error("line {line}, column {column}: {text:?} is not a number")]
+    BadNumber {
+        line: usize,
+        column: usize,
+        text: String,
+    },
+    #[error("no usable frame rate (DataRate {rate})")]
+    NoRate { rate: f64 },
+    #[error(transparent)]
+    Axes(#[from] super::AxesError),
+}
+
+/// Splits a TRC line into cells: by tabs, or by runs of spaces when the line has no tab.
+fn cells(line: &str) -> Vec<&str> {
+    if line.contains('\t') {
+        line.split('\t').map(str::trim).collect()
+    } else {
+        line.split_whitespace().collect()
+    }
+}
+
+/// Parses a cell: `None` when empty or NaN.
+fn number(cell: &str, line: usize, column: usize) -> Result<Option<f64>, TrcError> {
+    if cell.is_empty() || cell.eq_ignore_ascii_case("nan") {
+        return Ok(None);
+    }
+    cell.parse::<f64>()
+        .map(|v| v.is_finite().then_some(v))
+        .map_err(|_| TrcError::BadNumber {
+            line,
+            column,
+            text: cell.chars().take(40).collect(),
+        })
+}
+
+/// Reads a TRC file from memory.
+pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
+    let text = String::from_utf8_lossy(bytes);
+    let mut lines = text.lines();
+    let first = lines.next().unwrap_or_default();
+    if !first.starts_with("PathFileType") {
+        return Err(TrcError::NotTrc {
+            reason: "first line does not start with PathFileType".into(),
+        });
+    }
+    let keys = cells(lines.next().unwrap_or_default());
+    let values = cells(lines.next().unwrap_or_default());
+    let field = |name: &str| {
+        keys.iter()
+            .position(|k| k.eq_ignore_ascii_case(name))
+            .and_then(|i| values.get(i).copied())
+    };
+    let header_number = |name: &str| -> Result<f64, TrcError> {
+        let text = field(name).unwrap_or_default();
+        text.parse::<f64>().map_err(|_| TrcError::BadHeader {
+            line: 3,
+            field: name.into(),
+            text: text.into(),
+        })
+    };
+    let rate = header_number("DataRate")?;
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(TrcError::NoRate { rate });
+    }
+    let label_cells = cells(lines.next().unwrap_or_default());
+    let mut raw_labels: Vec<String> = label_cells
+        .iter()
+        .skip(2)
+        .filter(|c| !c.is_empty())
+        .map(|c| c.to_string())
+        .collect();
+    let n_markers = match header_number("NumMarkers") {
+        Ok(n) if n >= 0.0 && n <= (bytes.len() as f64) => n as usize,
+        _ => raw_labels.len(),
+    };
+    let mut warnings = Vec::new();
+    if raw_labels.len() != n_markers {
+        warnings.push(format!(
+            "NumMarkers is {n_markers}, the label row names {}",
+            raw_labels.len()
+        ));
+        raw_labels.resize(n_markers, String::new());
+    }
+    let (unique, label_warnings) = labels::unique(&raw_labels);
+    warnings.extend(label_warnings);
+    let labels: Arc<[String]> = unique.into();
+    let unit_text = field("Units").unwrap_or_default();
+    let file_unit = unit_text.parse::<LengthUnit>().ok();
+    if file_unit.is_none() {
+        warnings.push(format!(
+            "Units {unit_text:?} is not a length unit; assuming mm"
+        ));
+    }
+    let (conversion, units_from, axes_from) =
+        opts.resolve(file_unit, None, LengthUnit::Mm, LabAxes::MODEL)?;
+    let _ = lines.next(); // X1 Y1 Z1 ...
+    let mut frames = Vec::new();
+    let mut first_frame = None;
+    for (k, line) in lines.enumerate() {
+        let line_no = k + 6;
+        let c = cells(line);
+        if c.iter().all(|s| s.is_empty()) {
+            continue;
+        }
+        let i = frames.len();
+        let frame_no = number(c[0], line_no, 1)?
+            .map(|f| f.max(0.0) as u64)
+            .unwrap_or(i as u64 + 1);
+        first_frame.get_or_insert(frame_no);
+        let time = match c.get(1) {
+            Some(t) => number(t, line_no, 2)?.unwrap_or(i as f64 / rate),
+            None => i as f64 / rate,
+        };
+        let mut frame = MarkerFrame::empty(labels.clone(), time, frame_no);
+        for (m, slot) in frame.markers.iter_mut().enumerate() {
+            let mut xyz = [0.0; 3];
+            let mut present = true;
+            for (a, v) in xyz.iter_mut().enumerate() {
+                let col = 2 + 3 * m + a;
+                match c
+                    .get(col)
+                    .map(|s| number(s, line_no, col + 1))
+                    .transpose()?
+                    .flatten()
+                {
+                    Some(x) => *v = x,
+                    None => present = false,
+                }
+            }
+            *slot = if present {
+                conversion.to_model(xyz)
+            } else {
+                None
+            };
+        }
+        frames.push(frame);
+    }
+    Ok(Recording {
+        original_labels: raw_labels,
+        labels,
+        rate_hz: rate,
+        frames,
+        source: SourceInfo {
+            format: Format::Trc,
+            conversion,
+            units_from,
+            axes_from,
+            first_frame: first_frame.unwrap_or(1),
+            details: vec![("units".into(), unit_text.to_string())],
+            warnings,
+        },
+        events: Vec::new(),
+        analog: None,
+    })
+}
+
+/// Writes an OpenSim TRC (model axes: Y up, X forward) in `opts.units`; `name` goes on line 1.
+pub fn write(rec: &Recording, opts: &WriteOptions, name: &str) -> Vec<u8> {
+    let conversion = super::Conversion::new(opts.units, LabAxes::MODEL);
+    let n = rec.frames.len();
+    let m = rec.labels.len();
+    let rate = rec.rate_hz;
+    let mut s = String::with_capacity(64 * (m + 1) * (n + 6));
+    let _ = writeln!(s, "PathFileType\t4\t(X/Y/Z)\t{name}");
+    s.push_str("DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n");
+    let _ = writeln!(
+        s,
+        "{rate}\t{rate}\t{n}\t{m}\t{}\t{rate}\t1\t{n}",
+        opts.units
+    );
+    s.push_str("Frame#\tTime");
+    for l in rec.labels.iter() {
+        let _ = write!(s, "\t{l}\t\t");
+    }
+    s.push_str("\n\t");
+    for i in 1..=m {
+        let _ = write!(s, "\tX{i}\tY{i}\tZ{i}");
+    }
+    s.push_str("\n\n");
+    for (i, f) in rec.frames.iter().enumerate() {
+        let _ = write!(s, "{}\t{}", i + 1, f.time);
+        for p in &f.markers {
+            match p {
+                Some(p) => {
+                    let [x, y, z] = conversion.to_lab(p);
+                    let _ = write!(s, "\t{x}\t{y}\t{z}");
+                }
+                None => s.push_str("\t\t\t"),
+            }
+        }
+        s.push('\n');
+    }
+    s.into_bytes()
+}
