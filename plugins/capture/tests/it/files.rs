@@ -3,14 +3,16 @@
 //!
 //! The interop tests need `pip install ezc3d c3d`; without them they print why they skip.
 
-use bip_capture::files::{self, Axis, Format, LengthUnit, ReadOptions, Recording, WriteOptions};
-// RECORDER_IMPORT
-// MF_IMPORT
-// P3_IMPORT
+use bip_capture::MarkerFrame;
+use bip_capture::files::{
+    self, Analog, Axis, Event, Format, LengthUnit, Origin, ReadOptions, Recording, WriteOptions,
+};
+use bip_capture::recorder::{self, Recorder, Tail};
+use nalgebra::Point3;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-// ARC_IMPORT
+use std::sync::Arc;
 
 /// The shared data folder (`BIPMIRROR_DATA` or `../shared/data` next to the work tree).
 fn data_dir() -> Option<PathBuf> {
@@ -414,4 +416,500 @@ fn sgi_and_dec_files_equal_their_intel_twins() {
             }
         }
     }
+}
+
+/// A small recording with everything a writer must keep: gaps, analog, events.
+fn sample_recording() -> Recording {
+    let labels: Arc<[String]> = ["T01", "T05", "LHEE", "R.ASIS", "M5"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect::<Vec<_>>()
+        .into();
+    let rate = 100.0;
+    let frames = (0..120u64)
+        .map(|i| {
+            let mut f = MarkerFrame::empty(labels.clone(), i as f64 / rate, i);
+            for (m, slot) in f.markers.iter_mut().enumerate() {
+                if (i as usize + m) % 9 != 0 {
+                    let t = i as f64 / rate;
+                    *slot = Some(Point3::new(
+                        0.8 * t + 0.1 * m as f64,
+                        0.9 + 0.05 * (t * 6.0).sin(),
+                        -0.2 + 0.1 * m as f64,
+                    ));
+                }
+            }
+            f
+        })
+        .collect();
+    let mut rec = Recording::new(labels, rate, frames, Format::C3d);
+    let spf = 4;
+    rec.analog = Some(Analog {
+        labels: vec!["EMG1".into(), "FZ".into()],
+        descriptions: vec!["left TA".into(), "plate 1".into()],
+        units: vec!["V".into(), "N".into()],
+        rate_hz: rate * spf as f64,
+        samples_per_frame: spf,
+        raw: (0..120 * spf * 2).map(|k| (k % 97) as f32 - 40.0).collect(),
+        scale: vec![0.5, -2.0],
+        offset: vec![3.0, 0.0],
+        gen_scale: 0.25,
+    });
+    rec.events = vec![
+        Event {
+            label: "Foot Strike".into(),
+            context: "Left".into(),
+            description: "heel".into(),
+            time_s: 0.31,
+        },
+        Event {
+            label: "Foot Off".into(),
+            context: "Right".into(),
+            description: String::new(),
+            time_s: 0.72,
+        },
+        Event {
+            label: "Foot Strike".into(),
+            context: "Right".into(),
+            description: String::new(),
+            time_s: 61.05,
+        },
+    ];
+    rec
+}
+
+fn assert_same_frames(a: &Recording, b: &Recording, tol: f64) {
+    assert_eq!(a.labels, b.labels);
+    assert_eq!(a.frames.len(), b.frames.len());
+    assert!((a.rate_hz - b.rate_hz).abs() < 1e-4);
+    for (fa, fb) in a.frames.iter().zip(&b.frames) {
+        assert!(
+            (fa.time - fb.time).abs() < 1e-6,
+            "time {} vs {}",
+            fa.time,
+            fb.time
+        );
+        for (pa, pb) in fa.markers.iter().zip(&fb.markers) {
+            match (pa, pb) {
+                (Some(pa), Some(pb)) => assert!((pa - pb).norm() < tol, "{pa} vs {pb}"),
+                (None, None) => {}
+                _ => panic!("validity differs at {}", fa.time),
+            }
+        }
+    }
+}
+
+#[test]
+fn c3d_write_read_roundtrip_keeps_points_analog_events() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = sample_recording();
+    for units in [LengthUnit::M, LengthUnit::Mm] {
+        let path = dir.path().join(format!("out_{units}.c3d"));
+        files::write_with(&path, &rec, &WriteOptions { units }).unwrap();
+        let back = files::read(&path, &ReadOptions::default()).unwrap();
+        assert_eq!(back.source.units_from, Origin::File);
+        assert_eq!(back.source.axes_from, Origin::File);
+        assert_eq!(back.source.conversion.unit, units);
+        assert_same_frames(&rec, &back, 1e-6);
+        assert_eq!(back.analog, rec.analog);
+        assert_eq!(back.events.len(), 3);
+        for (a, b) in rec.events.iter().zip(&back.events) {
+            assert_eq!(
+                (&a.label, &a.context, &a.description),
+                (&b.label, &b.context, &b.description)
+            );
+            assert!((a.time_s - b.time_s).abs() < 1e-5);
+        }
+    }
+}
+
+#[test]
+fn c3d_we_write_opens_in_ezc3d_and_py_c3d_with_same_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = sample_recording();
+    let path = dir.path().join("ours.c3d");
+    files::write(&path, &rec).unwrap();
+    // Read back as stored (metres, model axes) so the dumps compare directly.
+    let ours = files::read(&path, &RAW).unwrap();
+    let mut checked = 0;
+    for (modules, script) in [
+        ("ezc3d, numpy", "ezc3d_dump.py"),
+        ("c3d, numpy", "pyc3d_dump.py"),
+    ] {
+        if !python_has(modules) {
+            continue;
+        }
+        let d = &python_dump(script, std::slice::from_ref(&path))[0];
+        assert_eq!(d["ok"], Value::Bool(true), "{script}: {}", d["error"]);
+        let bad = compare(&ours, d);
+        assert!(bad.is_empty(), "{script}: {bad:#?}");
+        assert_eq!(d["analog_channels"], 2, "{script}");
+        assert_eq!(
+            d["missing"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_u64().unwrap())
+                .sum::<u64>(),
+            rec.missing_per_label().iter().sum::<usize>() as u64
+        );
+        checked += 1;
+    }
+    println!("checked by {checked} Python readers");
+}
+
+#[test]
+fn trc_and_csv_roundtrip() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = sample_recording();
+    for name in ["a.trc", "a.csv"] {
+        let path = dir.path().join(name);
+        files::write(&path, &rec).unwrap();
+        let back = files::read(&path, &ReadOptions::default()).unwrap();
+        assert_same_frames(&rec, &back, 1e-9);
+    }
+    let trc = dir.path().join("mm.trc");
+    files::write_with(
+        &trc,
+        &rec,
+        &WriteOptions {
+            units: LengthUnit::Mm,
+        },
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(&trc).unwrap();
+    assert!(text.lines().nth(2).unwrap().contains("\tmm\t"));
+    let back = files::read(&trc, &ReadOptions::default()).unwrap();
+    assert_eq!(back.source.units_from, Origin::File);
+    assert_same_frames(&rec, &back, 1e-9);
+    // Overriding the axes is explicit and shows in the summary.
+    let opts = ReadOptions {
+        up_axis: Some(Axis::Z),
+        ..ReadOptions::default()
+    };
+    let z = files::read(&trc, &opts).unwrap();
+    assert_eq!(z.source.axes_from, Origin::Option);
+    assert!(
+        z.source.conversion_summary().contains("+Z up"),
+        "{}",
+        z.source.conversion_summary()
+    );
+    let (p, q) = (
+        rec.frames[1].markers[1].unwrap(),
+        z.frames[1].markers[1].unwrap(),
+    );
+    assert!((q - Point3::new(p.x, p.z, -p.y)).norm() < 1e-9);
+}
+
+#[test]
+fn opensim_trc_reads_in_metres_y_up() {
+    let Some(dir) = data_dir() else { return };
+    let rec = files::read(
+        &dir.join("walking/opensim-gait2354/subject01_walk1.trc"),
+        &ReadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        (rec.labels.len(), rec.frames.len(), rec.rate_hz),
+        (41, 151, 60.0)
+    );
+    assert_eq!(rec.labels[0], "R.ASIS");
+    assert_eq!(rec.source.units_from, Origin::File);
+    let p = rec.frames[0].markers[0].unwrap();
+    assert!(
+        (p - Point3::new(0.61724762, 1.05527502, 0.17078198)).norm() < 1e-9,
+        "{p}"
+    );
+}
+
+#[test]
+fn walking_c3d_matches_its_reference_trc_after_conversion() {
+    let Some(dir) = data_dir() else { return };
+    let base = dir.join("walking/opensim-core-c3d");
+    for n in [2, 5] {
+        let c3d = files::read(
+            &base.join(format!("walking{n}.c3d")),
+            &ReadOptions::default(),
+        )
+        .unwrap();
+        // The C3D says Z up (POINT:Y_SCREEN +Z), X forward, mm.
+        assert_eq!(
+            (c3d.source.units_from, c3d.source.axes_from),
+            (Origin::File, Origin::File)
+        );
+        assert_eq!(c3d.source.conversion.axes.up, Axis::Z);
+        // The Mokka export keeps the lab frame but cannot say so: tell the reader.
+        let opts = ReadOptions {
+            up_axis: Some(Axis::Z),
+            forward_axis: Some(Axis::X),
+            units: None,
+        };
+        let trc = files::read(
+            &base.join(format!("reference/std_walking{n}_markers.trc")),
+            &opts,
+        )
+        .unwrap();
+        assert_eq!(trc.labels, c3d.labels);
+        let (mut compared, mut missing) = (0, 0);
+        for row in &trc.frames {
+            let i = (row.time * c3d.rate_hz).round() as usize;
+            let f = &c3d.frames[i];
+            for (a, b) in row.markers.iter().zip(&f.markers) {
+                match (a, b) {
+                    // 5 significant digits in the export: 0.05 mm on metres-scale values.
+                    (Some(a), Some(b)) => assert!(
+                        (a - b).amax() < 1e-4 * (1.0 + b.coords.amax()),
+                        "walking{n} t={}: {a} vs {b}",
+                        row.time
+                    ),
+                    (None, None) => missing += 1,
+                    _ => panic!("walking{n} t={}: validity differs", row.time),
+                }
+                compared += 1;
+            }
+        }
+        assert!(compared > 4000 && missing > 0, "{compared} {missing}");
+        // Z-up lab → Y-up model: a standing subject's markers are above the floor in model Y.
+        let heights: Vec<f64> = c3d
+            .frames
+            .iter()
+            .flat_map(|f| f.markers.iter().flatten().map(|p| p.y))
+            .collect();
+        let mean = heights.iter().sum::<f64>() / heights.len() as f64;
+        assert!((0.3..1.5).contains(&mean), "mean marker height {mean} m");
+    }
+}
+
+fn child_labels() -> Arc<[String]> {
+    (1..=5)
+        .map(|i| format!("T{i:02}"))
+        .collect::<Vec<_>>()
+        .into()
+}
+
+/// Frame `i` of the child recorder: a known pattern with some markers missing.
+fn child_frame(labels: &Arc<[String]>, i: u64) -> MarkerFrame {
+    let mut f = MarkerFrame::empty(labels.clone(), i as f64 / 600.0, i);
+    for (m, slot) in f.markers.iter_mut().enumerate() {
+        if (i + m as u64) % 7 != 0 {
+            *slot = Some(Point3::new(
+                1e-3 * i as f64 + m as f64,
+                0.1 * m as f64,
+                -1e-4 * i as f64,
+            ));
+        }
+    }
+    f
+}
+
+const CHILD_ENV: &str = "BIPMIRROR_RECORDER_CHILD";
+
+#[test]
+#[ignore = "helper: the recorder tests run it as a child process (it records until killed)"]
+fn recorder_child_process() {
+    let Some(journal) = std::env::var_os(CHILD_ENV) else {
+        return;
+    };
+    let labels = child_labels();
+    let mut rec = Recorder::create(Path::new(&journal), labels.clone(), 600.0).unwrap();
+    for i in 0..2_000_000u64 {
+        match rec.push(&child_frame(&labels, i)) {
+            Ok(()) => println!("pushed {}", i + 1),
+            Err(e) => {
+                println!("error: {e}");
+                println!("again: {}", rec.push(&child_frame(&labels, i)).unwrap_err());
+                return;
+            }
+        }
+        if i % 16 == 0 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+    }
+}
+
+fn spawn_child(journal: &Path, shell_prefix: Option<&str>) -> std::process::Child {
+    let exe = std::env::current_exe().unwrap();
+    let args = [
+        "files::recorder_child_process",
+        "--exact",
+        "--ignored",
+        "--nocapture",
+        "--test-threads=1",
+    ];
+    let mut cmd = match shell_prefix {
+        Some(prefix) => {
+            let mut c = Command::new("sh");
+            c.arg("-c")
+                .arg(format!("{prefix}; exec \"$0\" \"$@\""))
+                .arg(&exe)
+                .args(args);
+            c
+        }
+        None => {
+            let mut c = Command::new(&exe);
+            c.args(args);
+            c
+        }
+    };
+    cmd.env(CHILD_ENV, journal)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// Checks the recovered C3D holds frames 0..n of the child pattern, exactly.
+fn check_recovered(c3d: &Path, at_least: u64) -> u64 {
+    let rec = files::read(c3d, &ReadOptions::default()).unwrap();
+    let labels = child_labels();
+    assert_eq!(rec.labels, labels);
+    assert!(
+        rec.frames.len() as u64 >= at_least,
+        "{} frames recovered, {at_least} were pushed",
+        rec.frames.len()
+    );
+    for (i, f) in rec.frames.iter().enumerate() {
+        let want = child_frame(&labels, i as u64);
+        for (a, b) in f.markers.iter().zip(&want.markers) {
+            match (a, b) {
+                (Some(a), Some(b)) => assert!(
+                    (a - b).norm() < 1e-5 * (1.0 + b.coords.norm()),
+                    "frame {i}: {a} vs {b}"
+                ),
+                (None, None) => {}
+                _ => panic!("frame {i}: validity differs"),
+            }
+        }
+    }
+    rec.frames.len() as u64
+}
+
+#[test]
+fn recorder_survives_kill_9_and_recovers_every_pushed_frame() {
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    let journal = dir.path().join("live.bipj");
+    let mut child = spawn_child(&journal, None);
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let mut pushed = 0;
+    while pushed < 400 {
+        let line = lines.next().expect("child ended early").unwrap();
+        if let Some(n) = line.strip_prefix("pushed ") {
+            pushed = n.parse().unwrap();
+        }
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let c3d = dir.path().join("recovered.c3d");
+    let summary = recorder::recover(&journal, &c3d).unwrap();
+    assert!(
+        matches!(summary.tail, Tail::Clean | Tail::Torn),
+        "{summary:?}"
+    );
+    let n = check_recovered(&c3d, pushed);
+    assert_eq!(summary.frames, n);
+    println!(
+        "pushed ≥ {pushed} before SIGKILL, recovered {n} ({:?} tail)",
+        summary.tail
+    );
+}
+
+#[test]
+fn failed_write_stops_recording_and_keeps_what_was_written() {
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    let journal = dir.path().join("full.bipj");
+    // File size limit (SIGXFSZ ignored, so write(2) fails with EFBIG), like a disk filling up.
+    let mut child = spawn_child(&journal, Some("trap '' XFSZ; ulimit -f 64"));
+    let (mut pushed, mut error, mut again) = (0, String::new(), String::new());
+    for line in std::io::BufReader::new(child.stdout.take().unwrap()).lines() {
+        let line = line.unwrap();
+        if let Some(n) = line.strip_prefix("pushed ") {
+            pushed = n.parse().unwrap();
+        } else if let Some(e) = line.strip_prefix("error: ") {
+            error = e.to_string();
+        } else if let Some(e) = line.strip_prefix("again: ") {
+            again = e.to_string();
+        }
+    }
+    assert!(child.wait().unwrap().success());
+    assert!(
+        error.contains("recording stopped") && error.contains(&format!("after {pushed} frames")),
+        "{error}"
+    );
+    assert!(again.contains("stopped earlier"), "{again}");
+    let c3d = dir.path().join("kept.c3d");
+    let summary = recorder::recover(&journal, &c3d).unwrap();
+    assert_eq!(summary.frames, pushed);
+    assert_eq!(check_recovered(&c3d, pushed), pushed);
+    println!(
+        "write failed after {pushed} frames ({error}); recovered all, tail {:?}",
+        summary.tail
+    );
+}
+
+#[test]
+fn recorder_cannot_create_on_full_or_missing_paths() {
+    let labels = child_labels();
+    if Path::new("/dev/full").exists() {
+        let e = Recorder::create(Path::new("/dev/full"), labels.clone(), 600.0)
+            .err()
+            .expect("/dev/full accepted");
+        assert!(e.to_string().contains("/dev/full"), "{e}");
+    }
+    let e = Recorder::create(Path::new("/nonexistent-dir/x.bipj"), labels.clone(), 600.0)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("cannot create journal"), "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    assert!(Recorder::create(&dir.path().join("x"), labels, 0.0).is_err());
+}
+
+#[test]
+fn recorder_finish_writes_c3d_and_fills_frame_gaps() {
+    let dir = tempfile::tempdir().unwrap();
+    let labels = child_labels();
+    let journal = dir.path().join("j.bipj");
+    let mut rec = Recorder::create(&journal, labels.clone(), 600.0).unwrap();
+    for i in (0..50).chain(53..60) {
+        rec.push(&child_frame(&labels, i)).unwrap();
+    }
+    let bad = MarkerFrame::empty(Arc::from(vec!["X".to_string()]), 0.0, 99);
+    assert!(rec.push(&bad).is_err());
+    let c3d = dir.path().join("out.c3d");
+    let summary = rec.finish(&c3d).unwrap();
+    assert_eq!(
+        (summary.frames, summary.gap_frames, summary.tail),
+        (60, 3, Tail::Clean)
+    );
+    assert!(!journal.exists(), "journal removed after finish");
+    let back = files::read(&c3d, &ReadOptions::default()).unwrap();
+    assert_eq!(back.frames.len(), 60);
+    assert!(back.frames[51].markers.iter().all(Option::is_none));
+    assert!(
+        (back.frames[55].markers[2].unwrap() - child_frame(&labels, 55).markers[2].unwrap()).norm()
+            < 1e-6
+    );
+}
+
+#[test]
+fn recover_stops_cleanly_at_a_corrupt_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let labels = child_labels();
+    let journal = dir.path().join("j.bipj");
+    let mut rec = Recorder::create(&journal, labels.clone(), 600.0).unwrap();
+    for i in 0..30 {
+        rec.push(&child_frame(&labels, i)).unwrap();
+    }
+    drop(rec);
+    let mut bytes = std::fs::read(&journal).unwrap();
+    let len = bytes.len();
+    bytes[len - 200] ^= 0x40; // inside one of the last records
+    std::fs::write(&journal, &bytes).unwrap();
+    let summary = recorder::recover(&journal, &dir.path().join("r.c3d")).unwrap();
+    assert_eq!(summary.tail, Tail::Corrupt);
+    assert!(summary.frames < 30 && summary.frames >= 27, "{summary:?}");
+    assert!(summary.dropped_bytes > 0);
+    std::fs::write(&journal, b"not a journal").unwrap();
+    assert!(recorder::recover(&journal, &dir.path().join("r2.c3d")).is_err());
 }
