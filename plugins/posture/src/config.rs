@@ -1,0 +1,166 @@
+//! Settings of the posture solver and the errors of its set-up.
+
+use bip_model::LimitSet;
+
+/// How the four body dimensions q22..q25 are obtained.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum DimensionMode {
+    /// Estimated with the pose on every frame (the 2002 report).
+    Free,
+    /// Estimated once, jointly over the first `window_frames` usable frames (one least-squares
+    /// problem with shared dimensions and per-frame poses), then held fixed. Frames of the
+    /// window are solved as in `Free` and flagged `CALIBRATING`.
+    Calibrated { window_frames: usize },
+}
+
+impl Default for DimensionMode {
+    fn default() -> Self {
+        DimensionMode::Calibrated { window_frames: 300 }
+    }
+}
+
+/// Settings of [`crate::Solver`]. Lengths in m, angles in rad, times in s.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SolverConfig {
+    pub dims: DimensionMode,
+    /// Bounds on q (pelvis rotations are always unbounded and wrapped).
+    pub limits: LimitSet,
+    /// Weight of the prior toward the prediction along unobserved directions [m² per unit²].
+    pub prior_weight: f64,
+    /// Gauss-Newton iterations per frame at most (rejected damped steps count).
+    pub max_iterations: usize,
+    /// Converged when the largest marker residual is below this [m] ...
+    pub tolerance_m: f64,
+    /// ... or when a Gauss-Newton step is below this (∞-norm, rad or m).
+    pub step_tolerance: f64,
+    /// Fewer visible markers than this: the frame holds the prediction.
+    pub min_markers: usize,
+    /// Singular values of J below `rank_tolerance · σ_max` do not count in the rank.
+    pub rank_tolerance: f64,
+    /// Directions of q whose singular value is below this [m per unit of q] get the prior.
+    pub observability_threshold: f64,
+    /// Components of a null vector at least this large name their DOF as unobserved.
+    pub null_component_threshold: f64,
+    /// Time constant of the decay of the predicted velocity along unobserved directions and
+    /// on held frames [s].
+    pub velocity_decay_s: f64,
+    /// A time gap larger than this since the last solved frame restarts cold [s].
+    pub max_gap_s: f64,
+    /// In `Calibrated` mode, also estimate the local offsets of user markers (markers that are
+    /// not model tags).
+    pub calibrate_offsets: bool,
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        SolverConfig {
+            dims: DimensionMode::default(),
+            limits: LimitSet::Human,
+            prior_weight: 1e-2,
+            max_iterations: 12,
+            tolerance_m: 1e-10,
+            step_tolerance: 1e-8,
+            min_markers: 3,
+            rank_tolerance: 1e-6,
+            observability_threshold: 1e-4,
+            null_component_threshold: 0.25,
+            velocity_decay_s: 0.05,
+            max_gap_s: 0.5,
+            calibrate_offsets: false,
+        }
+    }
+}
+
+/// Why a solver or a calibration could not be set up.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolverError {
+    #[error("invalid solver setting {field}: {reason}")]
+    InvalidConfig { field: &'static str, reason: String },
+    #[error("the input labels do not fit marker set {set}: {reason}")]
+    Labels { set: String, reason: String },
+    #[error(
+        "calibration needs at least {needed} frames with {min_markers} markers or more, got {got}"
+    )]
+    NotEnoughFrames {
+        needed: usize,
+        min_markers: usize,
+        got: usize,
+    },
+}
+
+impl SolverConfig {
+    /// Checks every field; called by [`crate::Solver::try_new`].
+    pub fn validate(&self) -> Result<(), SolverError> {
+        let positive = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SolverError::InvalidConfig {
+                    field,
+                    reason: format!("{v} is not a positive number"),
+                })
+            }
+        };
+        positive("prior_weight", self.prior_weight)?;
+        positive("tolerance_m", self.tolerance_m)?;
+        positive("step_tolerance", self.step_tolerance)?;
+        positive("rank_tolerance", self.rank_tolerance)?;
+        positive("observability_threshold", self.observability_threshold)?;
+        positive("null_component_threshold", self.null_component_threshold)?;
+        positive("velocity_decay_s", self.velocity_decay_s)?;
+        positive("max_gap_s", self.max_gap_s)?;
+        if self.max_iterations == 0 {
+            return Err(SolverError::InvalidConfig {
+                field: "max_iterations",
+                reason: "must be at least 1".into(),
+            });
+        }
+        if self.min_markers == 0 {
+            return Err(SolverError::InvalidConfig {
+                field: "min_markers",
+                reason: "must be at least 1".into(),
+            });
+        }
+        if let DimensionMode::Calibrated { window_frames } = self.dims {
+            if window_frames == 0 {
+                return Err(SolverError::InvalidConfig {
+                    field: "dims.window_frames",
+                    reason: "must be at least 1".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_valid_and_bad_values_are_named() {
+        assert!(SolverConfig::default().validate().is_ok());
+        let bad = SolverConfig {
+            prior_weight: f64::NAN,
+            ..Default::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(SolverError::InvalidConfig {
+                field: "prior_weight",
+                ..
+            })
+        ));
+        let bad = SolverConfig {
+            dims: DimensionMode::Calibrated { window_frames: 0 },
+            ..Default::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(SolverError::InvalidConfig {
+                field: "dims.window_frames",
+                ..
+            })
+        ));
+    }
+}

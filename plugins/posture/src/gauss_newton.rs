@@ -1,0 +1,312 @@
+//! The bounded Gauss-Newton iteration of the report (Part II §3.2.2) for one frame.
+//!
+//! Each iteration linearises the marker positions T(q) and solves the bounded quadratic
+//! subproblem on the step δ:
+//!
+//! min ½ δᵀ(JᵀJ + W + μD)δ + (Jᵀ(T(q) − T_obs) + W(q − q_prior))ᵀδ,  lo − q ≤ δ ≤ hi − q,
+//!
+//! where only the rows of visible markers enter J, W is the optional prior (along unobserved
+//! directions), μD a Levenberg-Marquardt damping (zero while steps succeed, so the method is pure
+//! Gauss-Newton near the solution), and unknowns that are not estimated have δ = 0. A step is
+//! kept only if it lowers the cost; otherwise μ grows and the subproblem is solved again. Pelvis
+//! rotations have no bounds and are wrapped. All buffers are sized once: no allocation.
+
+use nalgebra::{Point3, SMatrix, SVector};
+
+use bip_model::{BodyPoint, Bounds, Data, Model, NQ, Q};
+
+use crate::angles::{difference, is_rotation, wrap_q};
+use crate::qp::BoxQp;
+
+/// The observations of one frame, in marker-set order.
+pub struct Observations<'a> {
+    pub points: &'a [BodyPoint],
+    pub positions: &'a [Point3<f64>],
+    pub visible: &'a [bool],
+}
+
+/// Optional quadratic prior ½ (q − target)ᵀ W (q − target).
+pub struct Prior<'a> {
+    pub weight: &'a SMatrix<f64, NQ, NQ>,
+    pub target: &'a Q,
+}
+
+/// Limits and stopping rules of a solve.
+pub struct Settings<'a> {
+    /// Unknowns that are estimated; the others keep their value.
+    pub free: &'a [bool; NQ],
+    pub bounds: &'a [Bounds; NQ],
+    pub max_iterations: usize,
+    pub tolerance_m: f64,
+    pub step_tolerance: f64,
+}
+
+/// What a solve did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Outcome {
+    pub iterations: u32,
+    pub converged: bool,
+    pub residual_rms_m: f64,
+    pub residual_max_m: f64,
+    pub markers_used: u32,
+    /// Some bounded unknown ends at one of its bounds.
+    pub at_limit: bool,
+}
+
+/// Linearisation of T(q) at one q: the model workspace, positions and Jacobian.
+#[derive(Clone, Debug)]
+struct Linearisation {
+    data: Data,
+    pos: Vec<Point3<f64>>,
+    jac: Vec<[f64; NQ]>,
+    cost: f64,
+}
+
+impl Linearisation {
+    fn new(model: &Model, n: usize) -> Self {
+        Linearisation {
+            data: model.new_data(),
+            pos: vec![Point3::origin(); n],
+            jac: vec![[0.0; NQ]; 3 * n],
+            cost: 0.0,
+        }
+    }
+
+    fn evaluate(&mut self, model: &Model, q: &Q, obs: &Observations, prior: Option<&Prior>) {
+        model.forward_kinematics(&mut self.data, q);
+        model.points_jacobian(&self.data, q, obs.points, &mut self.pos, &mut self.jac);
+        let mut cost = 0.0;
+        for i in 0..obs.points.len() {
+            if obs.visible[i] {
+                cost += (self.pos[i] - obs.positions[i]).norm_squared();
+            }
+        }
+        if let Some(p) = prior {
+            let d = SVector::<f64, NQ>::from(difference(q, p.target));
+            cost += d.dot(&(p.weight * d));
+        }
+        self.cost = 0.5 * cost;
+    }
+}
+
+/// Workspace of the Gauss-Newton solver for a marker set of a given size.
+#[derive(Clone, Debug)]
+pub struct GaussNewton {
+    current: Linearisation,
+    trial: Linearisation,
+    qp: BoxQp<NQ>,
+    normal: SMatrix<f64, NQ, NQ>,
+    h: SMatrix<f64, NQ, NQ>,
+    g: SVector<f64, NQ>,
+    lo: SVector<f64, NQ>,
+    hi: SVector<f64, NQ>,
+}
+
+/// Damping factor of the first rejected step, and the largest before giving up.
+const MU_START: f64 = 1e-4;
+const MU_MAX: f64 = 1e8;
+
+impl GaussNewton {
+    /// A workspace for `n_points` markers of `model`.
+    pub fn new(model: &Model, n_points: usize) -> Self {
+        GaussNewton {
+            current: Linearisation::new(model, n_points),
+            trial: Linearisation::new(model, n_points),
+            qp: BoxQp::new(),
+            normal: SMatrix::zeros(),
+            h: SMatrix::zeros(),
+            g: SVector::zeros(),
+            lo: SVector::zeros(),
+            hi: SVector::zeros(),
+        }
+    }
+
+    /// Linearises at `q` and returns the normal matrix JᵀJ of the visible markers over the
+    /// `free` unknowns (full symmetric), e.g. for [`crate::Observability`].
+    pub fn normal_matrix_at(
+        &mut self,
+        model: &Model,
+        q: &Q,
+        obs: &Observations,
+        free: &[bool; NQ],
+    ) -> &SMatrix<f64, NQ, NQ> {
+        self.current.evaluate(model, q, obs, None);
+        self.build_normal(obs, free);
+        &self.normal
+    }
+
+    /// The normal matrix JᵀJ at the solution of the last [`GaussNewton::solve`].
+    pub fn normal_matrix(&self) -> &SMatrix<f64, NQ, NQ> {
+        &self.normal
+    }
+
+    /// Model positions of the markers at the solution of the last solve.
+    pub fn positions(&self) -> &[Point3<f64>] {
+        &self.current.pos
+    }
+
+    /// Solves from `q` (which must be finite) and leaves the solution in `q`.
+    pub fn solve(
+        &mut self,
+        model: &Model,
+        obs: &Observations,
+        prior: Option<&Prior>,
+        settings: &Settings,
+        q: &mut Q,
+    ) -> Outcome {
+        for i in 0..NQ {
+            if !is_rotation(i) {
+                q[i] = settings.bounds[i].clamp(q[i]);
+            }
+        }
+        wrap_q(q);
+        self.current.evaluate(model, q, obs, prior);
+        let mut outcome = Outcome::default();
+        let mut mu = 0.0;
+        let mut converged = self.residuals(obs, &mut outcome) <= settings.tolerance_m;
+        while !converged && (outcome.iterations as usize) < settings.max_iterations {
+            outcome.iterations += 1;
+            self.build_normal(obs, settings.free);
+            self.build_subproblem(obs, prior, settings, q, mu);
+            let mut step = SVector::<f64, NQ>::zeros();
+            let solved = self
+                .qp
+                .solve(&self.h, &self.g, &self.lo, &self.hi, &mut step)
+                .is_ok();
+            let step_norm = step.amax();
+            let mut trial_q = *q;
+            for i in 0..NQ {
+                trial_q[i] += step[i];
+            }
+            wrap_q(&mut trial_q);
+            if solved {
+                self.trial.evaluate(model, &trial_q, obs, prior);
+            }
+            let tiny = 1e-15 * (1.0 + self.current.cost);
+            if solved && self.trial.cost <= self.current.cost + tiny {
+                std::mem::swap(&mut self.current, &mut self.trial);
+                *q = trial_q;
+                mu *= 0.1;
+                if mu < 1e-9 {
+                    mu = 0.0;
+                }
+                converged = self.residuals(obs, &mut outcome) <= settings.tolerance_m
+                    || step_norm <= settings.step_tolerance;
+            } else {
+                // A step this small that does not lower the cost means we sit at the minimum.
+                if solved && step_norm <= settings.step_tolerance {
+                    converged = true;
+                    break;
+                }
+                mu = if mu == 0.0 { MU_START } else { mu * 10.0 };
+                if mu > MU_MAX {
+                    break;
+                }
+            }
+        }
+        self.residuals(obs, &mut outcome);
+        self.build_normal(obs, settings.free);
+        outcome.converged = converged;
+        outcome.at_limit = (0..NQ).any(|i| {
+            let b = settings.bounds[i];
+            settings.free[i] && !is_rotation(i) && (q[i] <= b.lo || q[i] >= b.hi)
+        });
+        outcome
+    }
+
+    /// Residual statistics at the current linearisation; returns the largest residual.
+    fn residuals(&self, obs: &Observations, outcome: &mut Outcome) -> f64 {
+        let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0u32);
+        for i in 0..obs.points.len() {
+            if obs.visible[i] {
+                let d2 = (self.current.pos[i] - obs.positions[i]).norm_squared();
+                sum += d2;
+                max = max.max(d2.sqrt());
+                n += 1;
+            }
+        }
+        outcome.markers_used = n;
+        outcome.residual_rms_m = if n > 0 { (sum / n as f64).sqrt() } else { 0.0 };
+        outcome.residual_max_m = max;
+        max
+    }
+
+    /// JᵀJ over the visible rows and free columns, exploiting the zeros of J.
+    fn build_normal(&mut self, obs: &Observations, free: &[bool; NQ]) {
+        self.normal.fill(0.0);
+        let mut nz = [0usize; NQ];
+        for i in 0..obs.points.len() {
+            if !obs.visible[i] {
+                continue;
+            }
+            for row in &self.current.jac[3 * i..3 * i + 3] {
+                let mut n = 0;
+                for c in 0..NQ {
+                    if free[c] && row[c] != 0.0 {
+                        nz[n] = c;
+                        n += 1;
+                    }
+                }
+                for a in 0..n {
+                    let ca = nz[a];
+                    let va = row[ca];
+                    for &cb in &nz[..=a] {
+                        self.normal[(ca, cb)] += va * row[cb];
+                    }
+                }
+            }
+        }
+        for i in 0..NQ {
+            for j in 0..i {
+                self.normal[(j, i)] = self.normal[(i, j)];
+            }
+        }
+    }
+
+    /// H, g and the step bounds of the subproblem at `q` (after `build_normal`).
+    fn build_subproblem(
+        &mut self,
+        obs: &Observations,
+        prior: Option<&Prior>,
+        settings: &Settings,
+        q: &Q,
+        mu: f64,
+    ) {
+        self.h = self.normal;
+        self.g.fill(0.0);
+        for i in 0..obs.points.len() {
+            if !obs.visible[i] {
+                continue;
+            }
+            let r = self.current.pos[i] - obs.positions[i];
+            for c in 0..3 {
+                let row = &self.current.jac[3 * i + c];
+                for k in 0..NQ {
+                    self.g[k] += row[k] * r[c];
+                }
+            }
+        }
+        if let Some(p) = prior {
+            let d = SVector::<f64, NQ>::from(difference(q, p.target));
+            self.h += p.weight;
+            self.g += p.weight * d;
+        }
+        for i in 0..NQ {
+            if !settings.free[i] {
+                self.lo[i] = 0.0;
+                self.hi[i] = 0.0;
+                self.g[i] = 0.0;
+                continue;
+            }
+            self.h[(i, i)] += mu * (self.normal[(i, i)] + 1e-6) + 1e-14;
+            if is_rotation(i) {
+                self.lo[i] = f64::NEG_INFINITY;
+                self.hi[i] = f64::INFINITY;
+            } else {
+                let b = settings.bounds[i];
+                self.lo[i] = (b.lo - q[i]).min(0.0);
+                self.hi[i] = (b.hi - q[i]).max(0.0);
+            }
+        }
+    }
+}

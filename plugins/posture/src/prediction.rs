@@ -1,0 +1,148 @@
+//! Constant-velocity prediction of the next posture, the warm start of every frame.
+//!
+//! The velocity is re-estimated from each solved frame. Along directions the markers did not
+//! observe (held by the prior) and on frames that only held the prediction, it decays with a
+//! time constant, so an unobserved DOF keeps going where it was heading for a moment and then
+//! stops instead of drifting away. Body dimensions are never extrapolated.
+
+use nalgebra::{SMatrix, SVector};
+
+use bip_model::{DIMS_START, NQ, Q};
+
+use crate::angles::{difference, wrap_q};
+
+/// How the prediction of a frame was made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Start {
+    /// No usable history: the caller starts from standing.
+    Cold,
+    /// From the last solved posture, extrapolated at constant velocity.
+    Warm,
+}
+
+/// State of the predictor: the last posture and its velocity.
+#[derive(Clone, Debug, Default)]
+pub struct Predictor {
+    last: Option<(f64, Q)>,
+    velocity: [f64; NQ],
+}
+
+impl Predictor {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Forgets the history (the next frame starts cold).
+    pub fn reset(&mut self) {
+        self.last = None;
+        self.velocity = [0.0; NQ];
+    }
+
+    /// The last posture given to [`Predictor::update`] or [`Predictor::hold`].
+    pub fn last(&self) -> Option<&Q> {
+        self.last.as_ref().map(|(_, q)| q)
+    }
+
+    /// Prediction at time `t` into `out`; `Cold` (and `out` untouched) without a history or
+    /// after a gap longer than `max_gap_s`.
+    pub fn predict(&self, t: f64, max_gap_s: f64, out: &mut Q) -> Start {
+        let Some((t_last, q_last)) = self.last else {
+            return Start::Cold;
+        };
+        let dt = t - t_last;
+        if !(dt.is_finite() && dt.abs() <= max_gap_s) {
+            return Start::Cold;
+        }
+        let dt = dt.max(0.0);
+        for i in 0..NQ {
+            out[i] = q_last[i] + self.velocity[i] * dt;
+        }
+        wrap_q(out);
+        Start::Warm
+    }
+
+    /// Records the solved posture `q` at time `t`. `unobserved` projects onto the directions
+    /// held by the prior on this frame: the velocity along them decays by `exp(−dt/τ)`.
+    pub fn update(&mut self, t: f64, q: &Q, unobserved: Option<&SMatrix<f64, NQ, NQ>>, tau_s: f64) {
+        let mut velocity = [0.0; NQ];
+        if let Some((t_last, q_last)) = self.last {
+            let dt = t - t_last;
+            if dt.is_finite() && dt > 0.0 {
+                let d = difference(q, &q_last);
+                for i in 0..DIMS_START {
+                    velocity[i] = d[i] / dt;
+                }
+                if let Some(p) = unobserved {
+                    let keep = (-dt / tau_s).exp();
+                    let v = SVector::<f64, NQ>::from(velocity);
+                    let damped = v - p * v * (1.0 - keep);
+                    velocity = damped.into();
+                }
+            } else {
+                velocity = self.velocity;
+            }
+        }
+        self.velocity = velocity;
+        self.last = Some((t, *q));
+    }
+
+    /// Records a frame that only held the prediction `q`: the whole velocity decays.
+    pub fn hold(&mut self, t: f64, q: &Q, tau_s: f64) {
+        if let Some((t_last, _)) = self.last {
+            let dt = (t - t_last).max(0.0);
+            let keep = (-dt / tau_s).exp();
+            for v in &mut self.velocity {
+                *v *= keep;
+            }
+        }
+        self.last = Some((t, *q));
+    }
+
+    /// Replaces the body dimensions of the stored posture (after a calibration).
+    pub fn set_dims(&mut self, dims: &[f64; 4]) {
+        if let Some((_, q)) = &mut self.last {
+            q[DIMS_START..].copy_from_slice(dims);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn extrapolates_at_constant_velocity_and_decays_when_held() {
+        let mut p = Predictor::new();
+        let mut out = [0.0; NQ];
+        assert_eq!(p.predict(0.0, 0.5, &mut out), Start::Cold);
+        let mut q = [0.0; NQ];
+        p.update(0.0, &q, None, 0.05);
+        q[3] = 0.01;
+        q[22] = 0.5; // dimensions never get a velocity
+        p.update(0.01, &q, None, 0.05);
+        assert_eq!(p.predict(0.02, 0.5, &mut out), Start::Warm);
+        assert!((out[3] - 0.02).abs() < 1e-12 && out[22] == 0.5);
+        p.hold(0.02, &out, 0.05);
+        let mut next = [0.0; NQ];
+        p.predict(0.03, 0.5, &mut next);
+        let step = next[3] - out[3];
+        assert!(step > 0.0 && step < 0.01 * (-0.2f64).exp() + 1e-12);
+        assert_eq!(p.predict(1.0, 0.5, &mut next), Start::Cold);
+    }
+
+    #[test]
+    fn velocity_decays_only_along_unobserved_directions() {
+        let mut p = Predictor::new();
+        let mut q = [0.0; NQ];
+        p.update(0.0, &q, None, 0.05);
+        q[0] = 0.01;
+        q[1] = 0.01;
+        let mut proj = SMatrix::<f64, NQ, NQ>::zeros();
+        proj[(0, 0)] = 1.0;
+        p.update(0.01, &q, Some(&proj), 0.01);
+        let mut out = [0.0; NQ];
+        p.predict(0.02, 0.5, &mut out);
+        assert!((out[1] - 0.02).abs() < 1e-12);
+        assert!((out[0] - (0.01 + 0.01 * (-1.0f64).exp())).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,101 @@
+//! What the solver returns for every frame: the posture and a fixed-size report (`Copy`, so
+//! it can be streamed and stored without allocation).
+
+use bip_model::{Model, NQ, Q};
+
+/// Number of smallest singular values of J kept in the report.
+pub const N_SINGULAR: usize = 3;
+
+/// Status bits of a solved frame.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
+pub struct PostureFlags(pub u32);
+
+impl PostureFlags {
+    /// J has lower rank than the number of estimated unknowns.
+    pub const RANK_DEFICIENT: u32 = 1 << 0;
+    /// Some directions were unobserved (singular value below the observability threshold):
+    /// the prior toward the prediction held them.
+    pub const PRIOR_APPLIED: u32 = 1 << 1;
+    /// Too few markers: the posture is the prediction, not a fit.
+    pub const HELD_PREDICTION: u32 = 1 << 2;
+    /// The iterations stopped before the convergence test passed.
+    pub const NOT_CONVERGED: u32 = 1 << 3;
+    /// Started from standing (first frame, after a reset or a long gap).
+    pub const COLD_START: u32 = 1 << 4;
+    /// Body dimensions were estimated on this frame while the calibration window filled.
+    pub const CALIBRATING: u32 = 1 << 5;
+    /// The calibration of body dimensions ran on this frame (the dimensions are fixed from
+    /// the next frame on).
+    pub const CALIBRATED: u32 = 1 << 6;
+    /// Some markers were NaN/inf and counted as occluded.
+    pub const NON_FINITE_INPUT: u32 = 1 << 7;
+    /// The frame's labels do not fit the marker set (a required marker is missing).
+    pub const LABEL_MISMATCH: u32 = 1 << 8;
+    /// At least one bounded DOF ended at its limit.
+    pub const AT_LIMIT: u32 = 1 << 9;
+
+    pub fn contains(self, bit: u32) -> bool {
+        self.0 & bit != 0
+    }
+    pub fn insert(&mut self, bit: u32) {
+        self.0 |= bit;
+    }
+    /// True for frames a user should look at: held, not converged, rank-deficient or
+    /// mislabelled.
+    pub fn is_flagged(self) -> bool {
+        self.contains(
+            Self::HELD_PREDICTION
+                | Self::NOT_CONVERGED
+                | Self::RANK_DEFICIENT
+                | Self::PRIOR_APPLIED
+                | Self::LABEL_MISMATCH,
+        )
+    }
+}
+
+/// Facts about the solve of one frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SolveReport {
+    /// Gauss-Newton iterations (rejected damped steps included).
+    pub iterations: u32,
+    pub converged: bool,
+    /// RMS and maximum over the used markers of the distance model marker ↔ observed [m].
+    pub residual_rms_m: f64,
+    pub residual_max_m: f64,
+    /// Visible markers of the set used in the fit.
+    pub markers_used: u32,
+    /// Numerical rank of J restricted to the estimated unknowns, and their number
+    /// (25 with free dimensions, 21 with calibrated ones).
+    pub rank: u32,
+    pub unknowns: u32,
+    /// Smallest singular values of J over the estimated unknowns, ascending [m per unit].
+    pub smallest_singular: [f64; N_SINGULAR],
+    /// Bit i set: q_{i+1} has a significant component in an unobserved direction.
+    pub null_dofs: u32,
+    /// Number of unobserved directions (singular value below the observability threshold).
+    pub null_directions: u32,
+    pub flags: PostureFlags,
+    /// Wall time of the solve [µs].
+    pub solve_time_us: f64,
+}
+
+impl SolveReport {
+    /// Indices (0-based) of the DOFs named in `null_dofs`.
+    pub fn null_dof_indices(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..NQ).filter(|i| self.null_dofs & (1 << i) != 0)
+    }
+
+    /// Names of the DOFs named in `null_dofs` (e.g. "q1_r_ankle_frontal").
+    pub fn null_dof_names<'m>(&self, model: &'m Model) -> Vec<&'m str> {
+        self.null_dof_indices().map(|i| model.q_name(i)).collect()
+    }
+}
+
+/// The solution of one frame.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Posture {
+    pub q: Q,
+    pub report: SolveReport,
+}

@@ -1,0 +1,407 @@
+//! The per-frame posture solver: labelled markers in, q ∈ R^25 and a report out.
+//!
+//! For each frame: map the frame's labels to the marker set (once per label list), drop
+//! occluded and non-finite markers, predict from the history (constant velocity; standing on a
+//! cold start), then run the bounded Gauss-Newton iteration. The observability of the solution
+//! (rank of J, smallest singular values, unobserved directions) is analysed on every frame;
+//! unobserved directions get a prior toward the prediction on the next frame, and on this one
+//! too when they appear (the frame is then solved again from the prediction with the prior).
+//! With too few markers the frame holds the prediction. In `Calibrated` mode the first frames
+//! fill a window, the body dimensions are fitted once on it ([`crate::calibration`]) and held
+//! fixed afterwards. After the warm-up, `solve` allocates nothing.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use nalgebra::{Point3, SMatrix};
+
+use bip_capture::MarkerFrame;
+use bip_model::{
+    BodyPoint, Bounds, DIMS_START, MarkerSet, Model, NOMINAL_DIMS, NQ, Q, standing, with_dims,
+};
+
+use crate::angles::is_rotation;
+use crate::calibration::{Calibration, Window, calibrate, user_markers};
+use crate::config::{DimensionMode, SolverConfig, SolverError};
+use crate::gauss_newton::{GaussNewton, Observations, Outcome, Prior, Settings};
+use crate::observability::{Analysis, Observability};
+use crate::prediction::{Predictor, Start};
+use crate::report::{Posture, PostureFlags, SolveReport};
+
+/// Where the body dimensions stand.
+#[derive(Clone, Debug)]
+enum Dims {
+    /// Estimated on every frame.
+    Free,
+    /// Calibrated mode, filling the window.
+    Collecting(Window),
+    /// Calibrated and held fixed.
+    Fixed,
+}
+
+/// The posture solver of one marker stream. See the crate documentation for an example.
+#[derive(Clone, Debug)]
+pub struct Solver {
+    model: Arc<Model>,
+    set: MarkerSet,
+    points: Vec<BodyPoint>,
+    cfg: SolverConfig,
+    bounds: [Bounds; NQ],
+    /// Labels of the last frame and, for each set marker, its index in such a frame.
+    labels: Option<Arc<[String]>>,
+    frame_index: Vec<Option<usize>>,
+    labels_ok: bool,
+    positions: Vec<Point3<f64>>,
+    visible: Vec<bool>,
+    last_visible: Vec<bool>,
+    gn: GaussNewton,
+    observability: Observability,
+    /// Prior weight matrix (prior_weight × projector) and whether it is in use.
+    prior: SMatrix<f64, NQ, NQ>,
+    prior_directions: u32,
+    predictor: Predictor,
+    dims_value: [f64; 4],
+    dims: Dims,
+    calibration: Option<Calibration>,
+}
+
+impl Solver {
+    /// A solver for `set` on `model`.
+    ///
+    /// # Panics
+    /// If `cfg` is invalid (see [`SolverConfig::validate`]; [`Solver::try_new`] returns the
+    /// error instead).
+    pub fn new(model: Arc<Model>, set: MarkerSet, cfg: SolverConfig) -> Solver {
+        match Self::try_new(model, set, cfg) {
+            Ok(s) => s,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    /// A solver for `set` on `model`, or the reason the configuration is invalid.
+    pub fn try_new(
+        model: Arc<Model>,
+        set: MarkerSet,
+        cfg: SolverConfig,
+    ) -> Result<Solver, SolverError> {
+        cfg.validate()?;
+        let n = set.len();
+        let mut bounds = *model.limits(cfg.limits);
+        for (i, b) in bounds.iter_mut().enumerate() {
+            if is_rotation(i) {
+                *b = Bounds::FREE;
+            }
+        }
+        let dims = match cfg.dims {
+            DimensionMode::Free => Dims::Free,
+            DimensionMode::Calibrated { window_frames } => {
+                Dims::Collecting(Window::new(window_frames, n))
+            }
+        };
+        Ok(Solver {
+            gn: GaussNewton::new(&model, n),
+            points: set.points().to_vec(),
+            model,
+            set,
+            cfg,
+            bounds,
+            labels: None,
+            frame_index: vec![None; n],
+            labels_ok: false,
+            positions: vec![Point3::origin(); n],
+            visible: vec![false; n],
+            last_visible: vec![false; n],
+            observability: Observability::new(),
+            prior: SMatrix::zeros(),
+            prior_directions: 0,
+            predictor: Predictor::new(),
+            dims_value: NOMINAL_DIMS,
+            dims,
+            calibration: None,
+        })
+    }
+
+    pub fn model(&self) -> &Arc<Model> {
+        &self.model
+    }
+
+    pub fn marker_set(&self) -> &MarkerSet {
+        &self.set
+    }
+
+    pub fn config(&self) -> &SolverConfig {
+        &self.cfg
+    }
+
+    /// The body points in use (user markers moved by their calibrated offsets).
+    pub fn points(&self) -> &[BodyPoint] {
+        &self.points
+    }
+
+    /// The result of the calibration of body dimensions, once it has run.
+    pub fn calibration(&self) -> Option<&Calibration> {
+        self.calibration.as_ref()
+    }
+
+    /// The current body dimensions q22..q25 (nominal until estimated).
+    pub fn dims(&self) -> [f64; 4] {
+        self.dims_value
+    }
+
+    /// Checks that frames with these labels can be solved (every required marker present).
+    pub fn check_labels(&self, labels: &[String]) -> Result<(), SolverError> {
+        self.set
+            .resolve(labels)
+            .map(|_| ())
+            .map_err(|e| SolverError::Labels {
+                set: self.set.name().to_string(),
+                reason: e.to_string(),
+            })
+    }
+
+    /// Forgets the motion history: the next frame starts cold (the calibration is kept).
+    pub fn reset(&mut self) {
+        self.predictor.reset();
+        self.prior_directions = 0;
+        self.last_visible.fill(false);
+    }
+
+    /// Solves the posture of one frame. Never fails and never returns NaN: problems are in
+    /// the report's flags.
+    pub fn solve(&mut self, frame: &MarkerFrame) -> Posture {
+        let started = Instant::now();
+        let mut flags = PostureFlags::default();
+        self.map_labels(&frame.labels);
+        if !self.labels_ok {
+            flags.insert(PostureFlags::LABEL_MISMATCH);
+        }
+        let n_visible = self.gather(frame, &mut flags);
+
+        let mut pred = with_dims(&standing(), self.dims_value);
+        let cold = self
+            .predictor
+            .predict(frame.time, self.cfg.max_gap_s, &mut pred)
+            == Start::Cold;
+        if cold {
+            flags.insert(PostureFlags::COLD_START);
+            self.prior_directions = 0;
+        }
+        for i in 0..NQ {
+            if !is_rotation(i) {
+                pred[i] = self.bounds[i].clamp(pred[i]);
+            }
+        }
+        let free = self.free_mask();
+        if !self.labels_ok || n_visible < self.cfg.min_markers {
+            flags.insert(PostureFlags::HELD_PREDICTION | PostureFlags::NOT_CONVERGED);
+            self.predictor
+                .hold(frame.time, &pred, self.cfg.velocity_decay_s);
+            let report = SolveReport {
+                markers_used: n_visible as u32,
+                unknowns: free.iter().filter(|f| **f).count() as u32,
+                flags,
+                solve_time_us: started.elapsed().as_secs_f64() * 1e6,
+                ..SolveReport::default()
+            };
+            return Posture { q: pred, report };
+        }
+
+        // A new occlusion pattern (or a cold start) can change what is observed: analyse at the
+        // prediction before solving so the prior is there from the first iteration.
+        if cold || self.visible != self.last_visible {
+            let obs = Observations {
+                points: &self.points,
+                positions: &self.positions,
+                visible: &self.visible,
+            };
+            let normal = self.gn.normal_matrix_at(&self.model, &pred, &obs, &free);
+            let a = self.observability.analyse(normal, &free, &self.cfg);
+            self.set_prior(&a);
+        }
+        self.last_visible.copy_from_slice(&self.visible);
+
+        let mut q = pred;
+        let mut outcome = self.fit(&pred, &free, &mut q);
+        let mut analysis = self
+            .observability
+            .analyse(self.gn.normal_matrix(), &free, &self.cfg);
+        if analysis.null_directions != self.prior_directions {
+            // What the solution sees differs from what the prediction saw: solve again with
+            // the prior of the solution.
+            self.set_prior(&analysis);
+            let first = outcome.iterations;
+            q = pred;
+            outcome = self.fit(&pred, &free, &mut q);
+            outcome.iterations += first;
+            analysis = self
+                .observability
+                .analyse(self.gn.normal_matrix(), &free, &self.cfg);
+        }
+        self.set_prior(&analysis);
+
+        self.fill_flags(&outcome, &analysis, &mut flags);
+        let unobserved = (self.prior_directions > 0).then_some(self.observability.projector());
+        self.predictor
+            .update(frame.time, &q, unobserved, self.cfg.velocity_decay_s);
+        self.collect_for_calibration(&q, &mut flags);
+
+        let report = SolveReport {
+            iterations: outcome.iterations,
+            converged: outcome.converged,
+            residual_rms_m: outcome.residual_rms_m,
+            residual_max_m: outcome.residual_max_m,
+            markers_used: outcome.markers_used,
+            rank: analysis.rank,
+            unknowns: analysis.unknowns,
+            smallest_singular: analysis.smallest_singular,
+            null_dofs: analysis.null_dofs,
+            null_directions: analysis.null_directions,
+            flags,
+            solve_time_us: started.elapsed().as_secs_f64() * 1e6,
+        };
+        Posture { q, report }
+    }
+
+    /// Which unknowns are estimated on this frame.
+    fn free_mask(&self) -> [bool; NQ] {
+        let mut free = [true; NQ];
+        if matches!(self.dims, Dims::Fixed) {
+            free[DIMS_START..].fill(false);
+        }
+        free
+    }
+
+    fn map_labels(&mut self, labels: &Arc<[String]>) {
+        if let Some(known) = &self.labels {
+            if Arc::ptr_eq(known, labels) || known[..] == labels[..] {
+                return;
+            }
+        }
+        self.labels = Some(labels.clone());
+        self.frame_index.fill(None);
+        match self.set.resolve(labels) {
+            Ok(map) => {
+                for (k, m) in map.iter().enumerate() {
+                    if let Some(i) = *m {
+                        self.frame_index[i] = Some(k);
+                    }
+                }
+                self.labels_ok = true;
+            }
+            Err(_) => self.labels_ok = false,
+        }
+    }
+
+    /// Copies the visible, finite markers of `frame` into the set-ordered buffers.
+    fn gather(&mut self, frame: &MarkerFrame, flags: &mut PostureFlags) -> usize {
+        let mut n = 0;
+        for i in 0..self.points.len() {
+            let p = self.frame_index[i].and_then(|k| frame.markers.get(k).copied().flatten());
+            self.visible[i] = false;
+            if let Some(p) = p {
+                if p.coords.iter().all(|v| v.is_finite()) {
+                    self.positions[i] = p;
+                    self.visible[i] = true;
+                    n += 1;
+                } else {
+                    flags.insert(PostureFlags::NON_FINITE_INPUT);
+                }
+            }
+        }
+        n
+    }
+
+    fn set_prior(&mut self, a: &Analysis) {
+        self.prior_directions = a.null_directions;
+        if a.null_directions > 0 {
+            self.prior = self.observability.projector() * self.cfg.prior_weight;
+        }
+    }
+
+    fn fit(&mut self, pred: &Q, free: &[bool; NQ], q: &mut Q) -> Outcome {
+        let obs = Observations {
+            points: &self.points,
+            positions: &self.positions,
+            visible: &self.visible,
+        };
+        let prior = Prior {
+            weight: &self.prior,
+            target: pred,
+        };
+        let settings = Settings {
+            free,
+            bounds: &self.bounds,
+            max_iterations: self.cfg.max_iterations,
+            tolerance_m: self.cfg.tolerance_m,
+            step_tolerance: self.cfg.step_tolerance,
+        };
+        let prior = (self.prior_directions > 0).then_some(&prior);
+        let outcome = self.gn.solve(&self.model, &obs, prior, &settings, q);
+        if !q.iter().all(|v| v.is_finite()) {
+            // Cannot happen with finite inputs; never hand out a NaN posture.
+            *q = *pred;
+            return Outcome {
+                converged: false,
+                ..outcome
+            };
+        }
+        outcome
+    }
+
+    fn fill_flags(&self, outcome: &Outcome, analysis: &Analysis, flags: &mut PostureFlags) {
+        if !outcome.converged {
+            flags.insert(PostureFlags::NOT_CONVERGED);
+        }
+        if outcome.at_limit {
+            flags.insert(PostureFlags::AT_LIMIT);
+        }
+        if analysis.rank < analysis.unknowns {
+            flags.insert(PostureFlags::RANK_DEFICIENT);
+        }
+        if analysis.null_directions > 0 {
+            flags.insert(PostureFlags::PRIOR_APPLIED);
+        }
+    }
+
+    /// In `Calibrated` mode: stores the frame in the window and, once it is full, fits the
+    /// body dimensions (and user-marker offsets) and holds them fixed from then on.
+    fn collect_for_calibration(&mut self, q: &Q, flags: &mut PostureFlags) {
+        let Dims::Collecting(window) = &mut self.dims else {
+            return;
+        };
+        flags.insert(PostureFlags::CALIBRATING);
+        window.push(q, &self.positions, &self.visible);
+        if !window.is_full() {
+            return;
+        }
+        let offsets = if self.cfg.calibrate_offsets {
+            user_markers(&self.model, &self.points)
+        } else {
+            Vec::new()
+        };
+        match calibrate(
+            &self.model,
+            &self.points,
+            &offsets,
+            window,
+            &self.bounds,
+            &self.cfg,
+        ) {
+            Ok(c) => {
+                for (k, &i) in offsets.iter().enumerate() {
+                    self.points[i] = self.points[i].offset_by(c.offsets[k].1);
+                }
+                self.dims_value = c.dims;
+                self.predictor.set_dims(&c.dims);
+                self.calibration = Some(c);
+                flags.insert(PostureFlags::CALIBRATED);
+            }
+            Err(_) => {
+                // Not enough usable frames yet: keep estimating freely and try again later.
+                window.clear();
+                return;
+            }
+        }
+        self.dims = Dims::Fixed;
+    }
+}
