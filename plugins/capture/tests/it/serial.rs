@@ -299,3 +299,88 @@ fn zero_lost_frames_at_full_rate_on_a_paced_line() {
     assert!(got.windows(2).all(|w| w[1].frame_no == w[0].frame_no + 1));
     assert_matches_feed(&got, &feed);
 }
+
+/// An independent host: PyPI `ndicapi` (module `ndicapy`) drives the emulator from another
+/// process over the pty and reads BX and TX replies. Skipped (with the reason printed) when
+/// python3 or ndicapy is missing; CI installs it with `pip install ndicapi`.
+#[test]
+fn ndicapi_from_pypi_reads_the_emulator() {
+    let have = std::process::Command::new("python3")
+        .args(["-c", "import ndicapy"])
+        .output();
+    match have {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => {
+            eprintln!(
+                "SKIPPED: ndicapy not importable ({}); pip install ndicapi",
+                String::from_utf8_lossy(&o.stderr).trim()
+            );
+            return;
+        }
+        Err(e) => {
+            eprintln!("SKIPPED: python3 not found ({e})");
+            return;
+        }
+    }
+    // A still subject: every reply carries the same positions, one marker hidden. Nine markers:
+    // ndicapy's Python wrapper only returns BX replies shorter than 128 bytes (see the script).
+    let labels: Arc<[String]> = (1..=9)
+        .map(|i| format!("T{i:02}"))
+        .collect::<Vec<_>>()
+        .into();
+    let mut still = MarkerFrame::empty(labels.clone(), 0.0, 0);
+    for (i, m) in still.markers.iter_mut().enumerate() {
+        *m = Some(Point3::new(
+            0.1 * i as f64 - 0.9,
+            1.0 + 0.01 * i as f64,
+            -0.25 + 0.0125 * i as f64,
+        ));
+    }
+    still.markers[4] = None;
+    let mut cfg = EmulatorConfig::new(Box::new(VecFeed::new(
+        labels,
+        60.0,
+        vec![still.clone()],
+        true,
+    )));
+    cfg.device.markers = MarkerMode::Stray;
+    cfg.pace_bytes = false;
+    let (path, emu) = Emulator::spawn_pty(cfg).expect("pty");
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/ndicapi/read_emulator.py"
+    );
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .arg(&path)
+        .output()
+        .expect("run python3");
+    assert!(
+        out.status.success(),
+        "ndicapy failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json from the script");
+    let expected: Vec<[f64; 3]> = still
+        .markers
+        .iter()
+        .flatten()
+        .map(|p| [p.x * 1000.0, p.y * 1000.0, p.z * 1000.0])
+        .collect();
+    for (key, tol) in [("bx", 1e-3f64), ("tx", 0.006)] {
+        let got = v[key].as_array().expect(key);
+        assert_eq!(got.len(), expected.len(), "{key}: stray count");
+        for (g, e) in got.iter().zip(&expected) {
+            for c in 0..3 {
+                let g = g[c].as_f64().expect("number");
+                assert!(
+                    (g - e[c]).abs() < tol.max(e[c].abs() * 1e-7),
+                    "{key}: {g} vs {}",
+                    e[c]
+                );
+            }
+        }
+    }
+    assert!(v["ver"].as_str().unwrap_or("").contains("Freeze Tag:"));
+    drop(emu);
+}

@@ -54,7 +54,7 @@ impl EmulatorConfig {
 
 #[derive(Debug, Error)]
 pub enum EmulatorError {
-    #[error("cannot open a pseudo-terminal: {0}")]
+    #[error("cannot open the serial line or pseudo-terminal: {0}")]
     Pty(#[source] serialport::Error),
     #[error("cannot point link {path:?} at the pty: {source}")]
     Link {
@@ -116,6 +116,15 @@ impl Emulator {
                 thread: Some(thread),
             },
         ))
+    }
+
+    /// Opens a real serial port (9600 baud, the power-up rate) and serves it.
+    pub fn serve_path(path: &str, cfg: EmulatorConfig) -> Result<(), EmulatorError> {
+        let port = serialport::new(path, 9600)
+            .timeout(Duration::from_millis(20))
+            .open()
+            .map_err(EmulatorError::Pty)?;
+        Self::serve(port, cfg)
     }
 
     /// Serves a real serial port on the calling thread until the port fails.
