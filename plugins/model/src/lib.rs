@@ -36,6 +36,7 @@ pub mod limits;
 pub mod markerset;
 pub mod model;
 pub mod model_file;
+pub mod urdf;
 
 #[cfg(feature = "bevy")]
 pub mod plugin;

@@ -1,0 +1,140 @@
+//! Malformed model files give errors that name the field.
+
+use bip_model::{Model, ModelError};
+
+fn source() -> String {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/models/bip2000.ron"
+    );
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {path}: {e}"))
+}
+
+fn broken(from: &str, to: &str) -> ModelError {
+    let text = source();
+    assert!(
+        text.contains(from),
+        "test edit {from:?} does not apply to the model file"
+    );
+    match Model::from_ron_str(&text.replacen(from, to, 1)) {
+        Ok(_) => panic!("edit {from:?} -> {to:?} was accepted"),
+        Err(e) => e,
+    }
+}
+
+#[test]
+fn the_shipped_file_is_valid() {
+    let m = Model::from_ron_str(&source()).expect("assets/models/bip2000.ron is valid");
+    assert_eq!(m.n_frames(), 24);
+}
+
+#[test]
+fn missing_field_is_named() {
+    let e = broken(
+        r#"(name: "r_shank", antecedent: 9, "#,
+        r#"(name: "r_shank", "#,
+    );
+    assert!(matches!(e, ModelError::Parse { .. }), "{e:?}");
+    assert!(e.to_string().contains("antecedent"), "{e}");
+}
+
+#[test]
+fn wrong_antecedent_is_named() {
+    let e = broken(
+        r#"(name: "r_shank", antecedent: 9,"#,
+        r#"(name: "r_shank", antecedent: 12,"#,
+    );
+    match e {
+        ModelError::BadAntecedent { field, antecedent } => {
+            assert!(
+                field.contains("r_shank") && field.contains("antecedent"),
+                "{field}"
+            );
+            assert_eq!(antecedent, 12);
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+}
+
+#[test]
+fn wrong_q_index_is_named() {
+    let e = broken(
+        "joint: Revolute(q: 3, sign: -1.0)",
+        "joint: Revolute(q: 26, sign: -1.0)",
+    );
+    match e {
+        ModelError::BadQIndex { field, q } => {
+            assert!(
+                field.contains("r_shank") && field.contains("joint.q"),
+                "{field}"
+            );
+            assert_eq!(q, 26);
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+    let e = broken("r: (q: [(23, 1.0)])", "r: (q: [(0, 1.0)])");
+    assert!(
+        matches!(&e, ModelError::BadQIndex { field, q: 0 } if field.ends_with(".r.q[0]")),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn non_finite_number_is_named() {
+    let e = broken(
+        r#"(name: "trunk", antecedent: 22, alpha: -1.5707963267948966"#,
+        r#"(name: "trunk", antecedent: 22, alpha: NaN"#,
+    );
+    match e {
+        ModelError::NonFinite { field, value } => {
+            assert!(
+                field.contains("trunk") && field.ends_with("alpha"),
+                "{field}"
+            );
+            assert!(value.is_nan());
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+    let e = broken("(mass: 48.0,", "(mass: inf,");
+    assert!(
+        matches!(&e, ModelError::NonFinite { field, .. } if field.ends_with("body.mass")),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn other_mistakes_are_named() {
+    let e = broken(r#""q25_ankle_height","#, "");
+    assert!(
+        matches!(&e, ModelError::WrongCount { field, expected: 25, found: 24 } if field == "q_names"),
+        "{e:?}"
+    );
+    let e = broken("sign: -1.0)", "sign: -2.0)");
+    assert!(
+        matches!(&e, ModelError::BadSign { field, .. } if field.ends_with("joint.sign")),
+        "{e:?}"
+    );
+    let e = broken(
+        r#"description: "right knee", frame: 10"#,
+        r#"description: "right knee", frame: 24"#,
+    );
+    assert!(
+        matches!(&e, ModelError::BadFrame { field, frame: 24 } if field.contains("T06")),
+        "{e:?}"
+    );
+    let e = broken(r#"(name: "T02""#, r#"(name: "T01""#);
+    assert!(
+        matches!(&e, ModelError::Duplicate { name, .. } if name == "T01"),
+        "{e:?}"
+    );
+    let e = broken("(lo: -0.21, hi: 0.21)", "(lo: 0.21, hi: -0.21)");
+    assert!(
+        matches!(&e, ModelError::Invalid { field, .. } if field == "limits.robot[0]"),
+        "{e:?}"
+    );
+    let e = broken(
+        "alpha: 0.0, theta: 0.0,",
+        "alpha: 0.0, theta: 0.0, gamma: 1.0,",
+    );
+    assert!(e.to_string().contains("gamma"), "{e}");
+}
