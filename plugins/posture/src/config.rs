@@ -56,7 +56,7 @@ impl Default for SolverConfig {
         SolverConfig {
             dims: DimensionMode::default(),
             limits: LimitSet::Human,
-            prior_weight: 1e-2,
+            prior_weight: 1e-6,
             max_iterations: 12,
             tolerance_m: 1e-10,
             step_tolerance: 1e-8,

@@ -186,15 +186,16 @@ impl GaussNewton {
             if solved && self.trial.cost <= self.current.cost + tiny {
                 std::mem::swap(&mut self.current, &mut self.trial);
                 *q = trial_q;
+                // A damped step is short by construction: only an undamped one tells.
+                let small = mu == 0.0 && step_norm <= settings.step_tolerance;
                 mu *= 0.1;
                 if mu < 1e-9 {
                     mu = 0.0;
                 }
-                converged = self.residuals(obs, &mut outcome) <= settings.tolerance_m
-                    || step_norm <= settings.step_tolerance;
+                converged = self.residuals(obs, &mut outcome) <= settings.tolerance_m || small;
             } else {
                 // A step this small that does not lower the cost means we sit at the minimum.
-                if solved && step_norm <= settings.step_tolerance {
+                if solved && mu == 0.0 && step_norm <= settings.step_tolerance {
                     converged = true;
                     break;
                 }

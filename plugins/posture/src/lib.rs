@@ -36,6 +36,7 @@
 
 pub mod angles;
 pub mod calibration;
+pub mod cold_start;
 pub mod config;
 pub mod gauss_newton;
 pub mod observability;

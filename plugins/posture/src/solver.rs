@@ -17,11 +17,12 @@ use nalgebra::{Point3, SMatrix};
 
 use bip_capture::MarkerFrame;
 use bip_model::{
-    BodyPoint, Bounds, DIMS_START, MarkerSet, Model, NOMINAL_DIMS, NQ, Q, standing, with_dims,
+    BodyPoint, Bounds, DIMS_START, Data, MarkerSet, Model, NOMINAL_DIMS, NQ, Q, standing, with_dims,
 };
 
-use crate::angles::is_rotation;
+use crate::angles::{PELVIS_ROTATIONS, is_rotation};
 use crate::calibration::{Calibration, Window, calibrate, user_markers};
+use crate::cold_start::align_pelvis;
 use crate::config::{DimensionMode, SolverConfig, SolverError};
 use crate::gauss_newton::{GaussNewton, Observations, Outcome, Prior, Settings};
 use crate::observability::{Analysis, Observability};
@@ -55,10 +56,18 @@ pub struct Solver {
     visible: Vec<bool>,
     last_visible: Vec<bool>,
     gn: GaussNewton,
+    /// Model workspace of the cold-start alignment.
+    cold_data: Data,
     observability: Observability,
     /// Prior weight matrix (prior_weight × projector) and whether it is in use.
     prior: SMatrix<f64, NQ, NQ>,
     prior_directions: u32,
+    /// Last posture solved with every direction observed: the target of the prior along the
+    /// unobserved joint and rotation directions (anchoring them there, rather than to the
+    /// prediction, keeps them from creeping while the null space turns with the motion).
+    anchor: Option<Q>,
+    /// Target of the prior on this frame.
+    target: Q,
     predictor: Predictor,
     dims_value: [f64; 4],
     dims: Dims,
@@ -100,6 +109,7 @@ impl Solver {
         };
         Ok(Solver {
             gn: GaussNewton::new(&model, n),
+            cold_data: model.new_data(),
             points: set.points().to_vec(),
             model,
             set,
@@ -114,6 +124,8 @@ impl Solver {
             observability: Observability::new(),
             prior: SMatrix::zeros(),
             prior_directions: 0,
+            anchor: None,
+            target: [0.0; NQ],
             predictor: Predictor::new(),
             dims_value: NOMINAL_DIMS,
             dims,
@@ -163,6 +175,7 @@ impl Solver {
     pub fn reset(&mut self) {
         self.predictor.reset();
         self.prior_directions = 0;
+        self.anchor = None;
         self.last_visible.fill(false);
     }
 
@@ -185,6 +198,14 @@ impl Solver {
         if cold {
             flags.insert(PostureFlags::COLD_START);
             self.prior_directions = 0;
+            align_pelvis(
+                &self.model,
+                &mut self.cold_data,
+                &self.points,
+                &self.positions,
+                &self.visible,
+                &mut pred,
+            );
         }
         for i in 0..NQ {
             if !is_rotation(i) {
@@ -243,6 +264,9 @@ impl Solver {
         let unobserved = (self.prior_directions > 0).then_some(self.observability.projector());
         self.predictor
             .update(frame.time, &q, unobserved, self.cfg.velocity_decay_s);
+        if self.prior_directions == 0 && outcome.converged {
+            self.anchor = Some(q);
+        }
         self.collect_for_calibration(&q, &mut flags);
 
         let report = SolveReport {
@@ -324,9 +348,16 @@ impl Solver {
             positions: &self.positions,
             visible: &self.visible,
         };
+        // Translations and dimensions follow the prediction; angles the anchor.
+        self.target = *pred;
+        if let Some(anchor) = &self.anchor {
+            for i in (0..15).chain(PELVIS_ROTATIONS) {
+                self.target[i] = anchor[i];
+            }
+        }
         let prior = Prior {
             weight: &self.prior,
-            target: pred,
+            target: &self.target,
         };
         let settings = Settings {
             free,

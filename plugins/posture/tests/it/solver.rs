@@ -64,3 +64,330 @@ fn noise_free_walk_converges_to_1e_9_m_in_at_most_4_iterations_on_every_frame() 
         assert!(total_iterations <= 3 * 400, "{total_iterations} iterations");
     }
 }
+
+#[test]
+fn cold_start_from_standing_converges_on_every_frame() {
+    let mut s = subject(SubjectConfig::default());
+    let mut solver = solver(free_dims());
+    for i in (0..1200).step_by(29) {
+        solver.reset();
+        let p = solver.solve(&s.frame(i));
+        let r = p.report;
+        assert!(r.flags.contains(PostureFlags::COLD_START));
+        assert!(r.converged && r.residual_max_m < 1e-9, "frame {i}: {r:?}");
+        assert!(max_angle_error_deg(&p.q, &s.truth(i)) < 1e-5, "frame {i}");
+    }
+}
+
+#[test]
+fn one_millimetre_noise_gives_small_angle_errors_and_calibrated_dimensions() {
+    let mut s = subject(SubjectConfig {
+        noise_std_m: 0.001,
+        seed: 7,
+        ..SubjectConfig::default()
+    });
+    let window = 300;
+    let mut solver = solver(SolverConfig {
+        dims: DimensionMode::Calibrated {
+            window_frames: window,
+        },
+        ..SolverConfig::default()
+    });
+    let (mut sum2, mut n) = (0.0, 0);
+    for i in 0..1500 {
+        let p = solver.solve(&s.frame(i));
+        assert!(p.q.iter().all(|v| v.is_finite()));
+        if i as usize >= window {
+            assert!(!p.report.flags.contains(PostureFlags::CALIBRATING));
+            let d = difference(&p.q, &s.truth(i));
+            for k in (0..NQ).filter(|&k| k < 15 || is_rotation(k)) {
+                sum2 += d[k] * d[k];
+                n += 1;
+            }
+        }
+    }
+    let rms_deg = (sum2 / n as f64).sqrt().to_degrees();
+    assert!(rms_deg <= 0.5, "joint-angle RMS {rms_deg:.3} deg");
+    let c = solver.calibration().expect("calibrated");
+    let truth = s.truth(0);
+    for d in 0..4 {
+        let err = (c.dims[d] - truth[DIMS_START + d]).abs();
+        assert!(
+            err <= 0.002,
+            "dimension q{}: {} vs {} ({err:.4} m)",
+            22 + d,
+            c.dims[d],
+            truth[DIMS_START + d]
+        );
+    }
+    assert!(c.rms_m <= c.rms_before_m && c.rms_m < 0.0015, "{c:?}");
+    assert_eq!(solver.dims(), c.dims);
+}
+
+/// Every doublet of the report's 13 markers hidden for 1 s while walking.
+#[test]
+fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded() {
+    let model = Model::bip2000();
+    let rate = 300.0;
+    let (gap_start, gap_end) = (0.5, 1.5);
+    let mut deficient = 0;
+    for a in 0..13 {
+        for b in a + 1..13 {
+            let labels = [
+                format!("T{:02}", REPORT_TAGS[a]),
+                format!("T{:02}", REPORT_TAGS[b]),
+            ];
+            let occlusion = Occlusion::Windows(
+                labels
+                    .iter()
+                    .map(|l| OcclusionWindow::new(l, gap_start, gap_end))
+                    .collect(),
+            );
+            let mut s = subject(SubjectConfig {
+                occlusion,
+                rate_hz: rate,
+                duration_s: gap_end,
+                ..SubjectConfig::default()
+            });
+            let cfg = SolverConfig {
+                dims: DimensionMode::Calibrated { window_frames: 150 },
+                ..SolverConfig::default()
+            };
+            let mut solver = solver(cfg);
+            let (mut exact_deficiency, mut weak, mut named, mut err_max) =
+                (false, false, 0u32, 0.0f64);
+            for i in 0..(gap_end * rate) as u64 {
+                let p = solver.solve(&s.frame(i));
+                let r = p.report;
+                assert!(p.q.iter().all(|v| v.is_finite()), "{labels:?} frame {i}");
+                // Visible markers stay fitted to 0.1 mm (after weakly observed stretches the
+                // iteration can settle 10 µm off), unless a DOF held by the prior pushes another
+                // one to its limit.
+                let fit = if r.flags.contains(PostureFlags::AT_LIMIT) {
+                    5e-3
+                } else {
+                    1e-4
+                };
+                assert!(
+                    r.residual_max_m < fit,
+                    "{labels:?} frame {i}: visible markers not fitted {r:?}"
+                );
+                if (i as f64) < gap_start * rate {
+                    continue;
+                }
+                assert_eq!(r.markers_used, 11);
+                exact_deficiency |= r.rank < r.unknowns;
+                weak |= r.flags.contains(PostureFlags::PRIOR_APPLIED);
+                named |= r.null_dofs;
+                if r.rank < r.unknowns {
+                    assert!(
+                        r.flags.contains(PostureFlags::RANK_DEFICIENT) && r.null_dofs != 0,
+                        "{labels:?} frame {i}"
+                    );
+                }
+                err_max = err_max.max(max_angle_error_deg(&p.q, &s.truth(i)));
+            }
+            let names: Vec<&str> = (0..NQ)
+                .filter(|k| named & (1 << k) != 0)
+                .map(|k| model.q_name(k))
+                .collect();
+            println!(
+                "{labels:?} exact {exact_deficiency} weak {weak} error {err_max:.2} deg {names:?}"
+            );
+            if !exact_deficiency && !weak {
+                assert!(
+                    err_max <= 1.0,
+                    "{labels:?}: full rank, error {err_max:.3} deg"
+                );
+            } else {
+                deficient += 1;
+                assert!(!names.is_empty(), "{labels:?}: unobserved DOFs not named");
+                assert!(
+                    err_max < 90.0,
+                    "{labels:?}: diverged ({err_max:.1} deg, {names:?})"
+                );
+            }
+            // The two toes of a foot leave its ankle unobserved, and only it.
+            if labels == ["T01", "T02"] {
+                assert_eq!(names, ["q1_r_ankle_frontal", "q2_r_ankle_sagittal"]);
+            }
+            if labels == ["T11", "T12"] {
+                assert_eq!(names, ["q5_l_ankle_frontal", "q6_l_ankle_sagittal"]);
+            }
+            // Without the bottom and one top trunk marker the trunk yaw is unobserved.
+            if labels == ["T16", "T18"] || labels == ["T16", "T19"] {
+                assert!(names.contains(&"q13_trunk_yaw"), "{labels:?}: {names:?}");
+            }
+        }
+    }
+    assert!(
+        (10..=40).contains(&deficient),
+        "{deficient} doublets lose rank or observability"
+    );
+}
+
+fn frame_from(model: &Model, set: &MarkerSet, q: &Q, time: f64) -> MarkerFrame {
+    let mut data = model.new_data();
+    model.forward_kinematics(&mut data, q);
+    let mut frame = MarkerFrame::empty(set.labels().clone(), time, (time * 100.0) as u64);
+    for (slot, p) in frame.markers.iter_mut().zip(set.points()) {
+        *slot = Some(model.point_position(&data, q, p));
+    }
+    frame
+}
+
+#[test]
+fn nan_markers_are_occluded_and_too_few_markers_hold_the_prediction() {
+    let model = Model::bip2000();
+    let set = MarkerSet::report13(&model);
+    let mut solver = Solver::new(model.clone(), set.clone(), free_dims());
+    let mut q = standing();
+    q[2] = 0.4;
+    let mut frame = frame_from(&model, &set, &q, 0.0);
+    frame.markers[0] = Some(Point3::new(f64::NAN, 0.0, 0.0));
+    frame.markers[5] = Some(Point3::new(0.0, f64::INFINITY, 0.0));
+    let p = solver.solve(&frame);
+    assert!(p.report.flags.contains(PostureFlags::NON_FINITE_INPUT));
+    assert_eq!(p.report.markers_used, 11);
+    assert!(p.q.iter().all(|v| v.is_finite()));
+    let kept = p.q;
+    // Two markers left: the frame holds the prediction (the last posture) and says so.
+    let mut sparse = frame_from(&model, &set, &q, 0.01);
+    for m in sparse.markers.iter_mut().skip(2) {
+        *m = None;
+    }
+    let p = solver.solve(&sparse);
+    assert!(p.report.flags.contains(PostureFlags::HELD_PREDICTION) && p.report.flags.is_flagged());
+    assert!(!p.report.converged);
+    assert_eq!(p.q, kept);
+    // Nothing at all on a cold start: standing, never NaN.
+    solver.reset();
+    let empty = MarkerFrame::empty(set.labels().clone(), 0.02, 2);
+    let p = solver.solve(&empty);
+    assert_eq!(p.q, standing());
+}
+
+#[test]
+fn labels_are_matched_by_name_and_a_missing_required_marker_is_reported() {
+    let model = Model::bip2000();
+    let set = MarkerSet::report13(&model);
+    let mut q = standing();
+    q[3] = -0.3;
+    q[19] = 0.5;
+    let frame = frame_from(&model, &set, &q, 0.0);
+    // Same markers in reverse order, plus an unknown one.
+    let mut labels: Vec<String> = frame.labels.iter().rev().cloned().collect();
+    labels.push("EXTRA".into());
+    let mut markers: Vec<_> = frame.markers.iter().rev().copied().collect();
+    markers.push(Some(Point3::new(9.0, 9.0, 9.0)));
+    let shuffled = MarkerFrame {
+        markers,
+        labels: labels.into(),
+        ..frame.clone()
+    };
+    let mut solver = Solver::new(model.clone(), set.clone(), free_dims());
+    let p = solver.solve(&shuffled);
+    assert!(p.report.converged && p.report.residual_max_m < 1e-9);
+    assert!((p.q[3] + 0.3).abs() < 1e-9 && (p.q[19] - 0.5).abs() < 1e-9);
+    // Without T16 the labels do not fit the set.
+    let short: Arc<[String]> = frame
+        .labels
+        .iter()
+        .filter(|l| *l != "T16")
+        .cloned()
+        .collect();
+    assert!(solver.check_labels(&short).is_err());
+    let mut bad = MarkerFrame::empty(short, 0.01, 1);
+    for (k, m) in bad.markers.iter_mut().enumerate() {
+        *m = frame.markers[if k < 10 { k } else { k + 1 }];
+    }
+    let p = solver.solve(&bad);
+    assert!(
+        p.report
+            .flags
+            .contains(PostureFlags::LABEL_MISMATCH | PostureFlags::HELD_PREDICTION)
+    );
+}
+
+#[test]
+fn pelvis_yaw_turning_through_pi_is_tracked_and_wrapped() {
+    let model = Model::bip2000();
+    let set = MarkerSet::report13(&model);
+    let mut solver = Solver::new(model.clone(), set.clone(), free_dims());
+    for k in 0..200 {
+        let t = k as f64 / 100.0;
+        let mut q = standing();
+        q[19] = 2.5 + 1.5 * t; // yaw from 2.5 rad through pi to 5.5 rad
+        q[15] = 0.3 * t;
+        q[3] = -0.3 * (3.0 * t).sin();
+        let p = solver.solve(&frame_from(&model, &set, &q, t));
+        assert!(
+            p.report.converged && p.report.residual_max_m < 1e-9,
+            "t = {t}: {:?}",
+            p.report
+        );
+        assert!(p.q[19] > -std::f64::consts::PI && p.q[19] <= std::f64::consts::PI);
+        assert!(max_angle_error_deg(&p.q, &q) < 1e-6, "t = {t}");
+    }
+}
+
+#[test]
+fn calibration_recovers_user_marker_offsets() {
+    let model = Model::bip2000();
+    let base = MarkerSet::report13(&model);
+    // Skin markers beside the knees and on the thighs, 2-4 cm off where the solver first puts them.
+    let extra = [
+        ("RTHI", 9, Vector3::new(0.20, 0.0, 0.06)),
+        ("LTHI", 16, Vector3::new(0.20, 0.0, -0.06)),
+        ("RSHK", 10, Vector3::new(0.2, 0.05, 0.0)),
+    ];
+    let truth_offsets = [
+        Vector3::new(0.02, -0.01, 0.03),
+        Vector3::new(-0.02, 0.03, 0.0),
+        Vector3::new(0.0, -0.02, 0.02),
+    ];
+    let mut entries: Vec<(String, BodyPoint, bool)> = (0..base.len())
+        .map(|i| (base.labels()[i].clone(), base.points()[i], true))
+        .collect();
+    let mut true_entries = entries.clone();
+    for (k, (label, frame, local)) in extra.iter().enumerate() {
+        entries.push((label.to_string(), BodyPoint::fixed(*frame, *local), true));
+        true_entries.push((
+            label.to_string(),
+            BodyPoint::fixed(*frame, local + truth_offsets[k]),
+            true,
+        ));
+    }
+    let set = MarkerSet::from_entries("skin", entries).expect("valid set");
+    let true_set = MarkerSet::from_entries("skin", true_entries).expect("valid set");
+    let s = subject(SubjectConfig::default());
+    let cfg = SolverConfig {
+        dims: DimensionMode::Calibrated { window_frames: 200 },
+        calibrate_offsets: true,
+        ..SolverConfig::default()
+    };
+    let mut solver = Solver::new(model.clone(), set, cfg);
+    let mut last = None;
+    for i in 0..300 {
+        let q = s.truth(i * 3);
+        last = Some(solver.solve(&frame_from(&model, &true_set, &q, i as f64 / 200.0)));
+    }
+    let c = solver.calibration().expect("calibrated");
+    assert_eq!(
+        c.offsets.iter().map(|o| o.0).collect::<Vec<_>>(),
+        [13, 14, 15]
+    );
+    for (k, (_, o)) in c.offsets.iter().enumerate() {
+        assert!(
+            (o - truth_offsets[k]).norm() < 0.002,
+            "offset {k}: {o} vs {}",
+            truth_offsets[k]
+        );
+    }
+    let truth = s.truth(0);
+    for d in 0..4 {
+        assert!((c.dims[d] - truth[DIMS_START + d]).abs() < 0.002, "{c:?}");
+    }
+    let r = last.expect("solved").report;
+    assert!(r.residual_max_m < 0.002, "{r:?}");
+}
