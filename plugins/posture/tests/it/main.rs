@@ -1,4 +1,5 @@
 //! Integration tests of bip_posture: one binary, one module per area.
+mod alloc;
 mod qp;
 mod solver;
 mod study;
