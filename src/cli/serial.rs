@@ -1,6 +1,229 @@
-//! TODO(owner of this module): replace this placeholder.
+//! `bipmirror emulate` (a virtual NDI tracker) and `bipmirror record` (a live device to C3D).
+
 use super::CliResult;
-#[derive(clap::Args, Default)] pub struct EmulateArgs {}
-#[derive(clap::Args, Default)] pub struct RecordArgs {}
-pub fn emulate(_a: EmulateArgs) -> CliResult { Err("not built yet".into()) }
-pub fn record(_a: RecordArgs) -> CliResult { Err("not built yet".into()) }
+use bip_capture::MarkerFrame;
+use bip_capture::ndi::emulator::{
+    Delivery, EmulatorConfig, Faults, FrameFeed, IterFeed, MarkerMode, VecFeed,
+};
+use bip_capture::ndi::{DriverConfig, Emulator, LabelMode, ResetOp, Tracker};
+use bip_capture::synthetic::{Subject, SubjectConfig};
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args)]
+pub struct EmulateArgs {
+    /// Stream this recording (C3D, TRC, CSV), looped.
+    #[arg(long, conflicts_with = "synthetic")]
+    recording: Option<PathBuf>,
+    /// Stream the synthetic walking subject (the default).
+    #[arg(long)]
+    synthetic: bool,
+    /// Frame rate of the synthetic subject (Hz).
+    #[arg(long, default_value_t = 600.0)]
+    rate: f64,
+    /// Serve a new pseudo-terminal; the first line printed is the device path (the default).
+    #[arg(long, conflicts_with = "port")]
+    pty: bool,
+    /// Serve a real serial port instead.
+    #[arg(long)]
+    port: Option<String>,
+    /// Keep this symbolic link pointing at the current pty (survives hang-up faults).
+    #[arg(long)]
+    link: Option<PathBuf>,
+    /// Faults to inject, e.g. `garbage=50,bad-crc=70,cut=90,error=110,ghost=20,swap=200,gap=300,silence=500:800,hangup=1000`.
+    #[arg(long, default_value = "")]
+    faults: String,
+    /// How markers are reported: `tool` (identity by index, BX 0x0008) or `stray` (0x1000).
+    #[arg(long, default_value = "tool")]
+    markers: String,
+    /// Which frame a request gets: `latest` (a real tracker), `buffered` (none lost) or `free` (no frame clock).
+    #[arg(long, default_value = "latest")]
+    delivery: String,
+    /// Do not pace bytes to the negotiated baud rate.
+    #[arg(long)]
+    no_pace: bool,
+    /// Highest baud rate that works (a `COMM` above it garbles the line until a reset).
+    #[arg(long, default_value_t = 1_228_739)]
+    max_baud: u32,
+    /// Stop after this many seconds (default: run until killed).
+    #[arg(long)]
+    seconds: Option<f64>,
+}
+
+#[derive(clap::Args)]
+pub struct RecordArgs {
+    /// Serial device of the tracker (e.g. /dev/ttyUSB0, or the path `emulate --pty` printed).
+    #[arg(long)]
+    port: String,
+    /// Output C3D file.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Record for this long (default: until Enter is pressed or stdin closes).
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Labels of the tool's markers in index order, comma-separated (default: the device's, else T01...).
+    #[arg(long, value_delimiter = ',')]
+    labels: Option<Vec<String>>,
+    /// Label stray markers by prediction with this gate (m) instead of trusting the device.
+    #[arg(long)]
+    predict_gate: Option<f64>,
+    /// Device frame rate (Hz) when the device does not report it.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Reset by sending a NUL byte instead of a line BREAK (ptys, where a BREAK does not travel).
+    #[arg(long)]
+    nul_reset: bool,
+    /// Print the final statistics as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn feed(a: &EmulateArgs) -> Result<Box<dyn FrameFeed>, Box<dyn std::error::Error>> {
+    if let Some(path) = &a.recording {
+        let rec = bip_capture::files::read(path, &bip_capture::files::ReadOptions::default())?;
+        if rec.frames.is_empty() {
+            return Err(format!("{} holds no frames", path.display()).into());
+        }
+        return Ok(Box::new(VecFeed::new(
+            rec.labels.clone(),
+            rec.rate_hz,
+            rec.frames,
+            true,
+        )));
+    }
+    let cfg = SubjectConfig {
+        rate_hz: a.rate,
+        ..SubjectConfig::default()
+    };
+    let mut subject = Subject::new(bip_model::Model::bip2000(), cfg)?;
+    let (labels, rate) = (subject.labels(), subject.rate_hz());
+    // Loop the subject's walk for as long as the emulator runs.
+    let frames = std::iter::from_fn(move || {
+        subject.next().or_else(|| {
+            subject.seek(0);
+            subject.next()
+        })
+    });
+    Ok(Box::new(IterFeed::new(labels, rate, frames)))
+}
+
+fn emulator_config(a: &EmulateArgs) -> Result<EmulatorConfig, Box<dyn std::error::Error>> {
+    let mut cfg = EmulatorConfig::new(feed(a)?);
+    cfg.device.faults = a.faults.parse::<Faults>()?;
+    cfg.device.markers = match a.markers.as_str() {
+        "tool" => MarkerMode::Tool,
+        "stray" => MarkerMode::Stray,
+        m => return Err(format!("--markers {m:?}: expected tool or stray").into()),
+    };
+    cfg.device.delivery = match a.delivery.as_str() {
+        "latest" => Delivery::Latest,
+        "buffered" => Delivery::Buffered(65_536),
+        "free" => Delivery::FreeRun,
+        d => return Err(format!("--delivery {d:?}: expected latest, buffered or free").into()),
+    };
+    cfg.device.max_baud = a.max_baud;
+    cfg.pace_bytes = !a.no_pace;
+    cfg.link = a.link.clone();
+    Ok(cfg)
+}
+
+pub fn emulate(a: EmulateArgs) -> CliResult {
+    let _ = a.synthetic;
+    let cfg = emulator_config(&a)?;
+    if let Some(port) = &a.port {
+        eprintln!("emulating an NDI tracker on {port}");
+        Emulator::serve_path(port, cfg)?;
+        return Ok(());
+    }
+    let _ = a.pty;
+    let (path, handle) = Emulator::spawn_pty(cfg)?;
+    let mut out = std::io::stdout();
+    writeln!(out, "{}", path.display())?;
+    out.flush()?;
+    let start = Instant::now();
+    while a.seconds.is_none_or(|s| start.elapsed().as_secs_f64() < s) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let s = handle.stop()?;
+    eprintln!(
+        "emulator: {} commands, {} data replies, {} frames, {} faults",
+        s.commands, s.data_replies, s.frames, s.faults
+    );
+    Ok(())
+}
+
+pub fn record(a: RecordArgs) -> CliResult {
+    let cfg =
+        DriverConfig {
+            labels: a.labels.clone(),
+            frame_rate_hz: a.rate,
+            label_mode: a.predict_gate.map_or(LabelMode::Identity, |gate_m| {
+                LabelMode::Prediction { gate_m }
+            }),
+            reset: if a.nul_reset {
+                ResetOp::NulByte
+            } else {
+                DriverConfig::default().reset
+            },
+            ..DriverConfig::default()
+        };
+    let tracker = Tracker::connect(&a.port, &cfg)?;
+    let labels = tracker.labels();
+    eprintln!(
+        "connected to {}: {} markers at {} Hz, {} baud",
+        a.port,
+        labels.len(),
+        tracker.rate_hz(),
+        tracker.stats().baud
+    );
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if a.seconds.is_none() {
+        eprintln!("recording; press Enter to stop");
+        let s = stop.clone();
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            let _ = std::io::stdin().read_line(&mut line);
+            s.store(true, std::sync::atomic::Ordering::SeqCst);
+        });
+    }
+    let start = Instant::now();
+    let mut frames: Vec<MarkerFrame> = Vec::new();
+    let bar = indicatif::ProgressBar::new_spinner();
+    while !stop.load(std::sync::atomic::Ordering::SeqCst)
+        && a.seconds.is_none_or(|s| start.elapsed().as_secs_f64() < s)
+    {
+        if let Ok(f) = tracker.frames().recv_timeout(Duration::from_millis(100)) {
+            frames.push(f);
+            if frames.len() % 100 == 0 {
+                let s = tracker.stats();
+                bar.set_message(format!(
+                    "{} frames, {:.0} /s, {} dropped",
+                    s.frames, s.achieved_hz, s.dropped
+                ));
+                bar.tick();
+            }
+        }
+    }
+    let rate = tracker.rate_hz();
+    let stats = tracker.stop();
+    bar.finish_and_clear();
+    let n = frames.len();
+    let rec =
+        bip_capture::files::Recording::new(labels, rate, frames, bip_capture::files::Format::C3d);
+    bip_capture::files::write(&a.output, &rec)?;
+    eprintln!(
+        "{} frames to {} ({} dropped, {} corrupt, {} resyncs, {} reconnects)",
+        n,
+        a.output.display(),
+        stats.dropped,
+        stats.corrupt,
+        stats.resyncs,
+        stats.reconnects
+    );
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&stats)?);
+    }
+    Ok(())
+}

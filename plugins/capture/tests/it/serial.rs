@@ -1,7 +1,9 @@
 //! The NDI CAPI driver against the emulator over a pseudo-terminal (`TTYPort::pair()`).
 
 use bip_capture::MarkerFrame;
-use bip_capture::ndi::emulator::{Delivery, EmulatorConfig, Faults, MarkerMode, VecFeed};
+use bip_capture::ndi::emulator::{
+    Delivery, EmulatorConfig, Faults, MarkerMode, PatternFeed, VecFeed,
+};
 use bip_capture::ndi::{DriverConfig, Emulator, EmulatorHandle, LabelMode, Tracker};
 use nalgebra::Point3;
 use std::sync::Arc;
@@ -9,43 +11,20 @@ use std::time::{Duration, Instant};
 
 const N_MARKERS: usize = 19;
 
-/// Markers on circles of different radii and phases, marker 3 hidden every 50th frame.
-fn scripted_frames(n: usize, rate: f64) -> (Arc<[String]>, Vec<MarkerFrame>) {
-    let labels: Arc<[String]> = (1..=N_MARKERS)
-        .map(|i| format!("T{i:02}"))
-        .collect::<Vec<_>>()
-        .into();
-    let frames = (0..n)
-        .map(|k| {
-            let t = k as f64 / rate;
-            let mut f = MarkerFrame::empty(labels.clone(), t, k as u64);
-            for (i, m) in f.markers.iter_mut().enumerate() {
-                let (r, w) = (0.1 + 0.02 * i as f64, 1.0 + 0.1 * i as f64);
-                *m = Some(Point3::new(
-                    r * (w * t).cos() + 0.3 * i as f64,
-                    1.0 + 0.05 * i as f64,
-                    r * (w * t).sin(),
-                ));
-            }
-            if k % 50 == 0 {
-                f.markers[3] = None;
-            }
-            f
-        })
-        .collect();
-    (labels, frames)
-}
-
+/// The emulator streaming the 19-marker test pattern, and the pattern (frame `k` = device frame `k`).
 fn emulator(
     device: impl FnOnce(&mut EmulatorConfig),
     rate: f64,
-) -> (String, EmulatorHandle, Vec<MarkerFrame>) {
-    let (labels, frames) = scripted_frames(4000, rate);
-    let mut cfg = EmulatorConfig::new(Box::new(VecFeed::new(labels, rate, frames.clone(), true)));
+) -> (String, EmulatorHandle, PatternFeed) {
+    let mut cfg = EmulatorConfig::new(Box::new(PatternFeed::new(N_MARKERS, rate)));
     cfg.pace_bytes = false;
     device(&mut cfg);
     let (path, handle) = Emulator::spawn_pty(cfg).expect("pty");
-    (path.to_string_lossy().into_owned(), handle, frames)
+    (
+        path.to_string_lossy().into_owned(),
+        handle,
+        PatternFeed::new(N_MARKERS, rate),
+    )
 }
 
 fn driver(handle: &EmulatorHandle) -> DriverConfig {
@@ -70,9 +49,9 @@ fn take(tracker: &Tracker, n: usize, limit: Duration) -> Vec<MarkerFrame> {
     out
 }
 
-fn assert_matches_feed(got: &[MarkerFrame], feed: &[MarkerFrame]) {
+fn assert_matches_feed(got: &[MarkerFrame], feed: &PatternFeed) {
     for f in got {
-        let src = &feed[(f.frame_no as usize) % feed.len()];
+        let src = feed.frame(f.frame_no);
         for (a, b) in f.markers.iter().zip(&src.markers) {
             match (a, b) {
                 (Some(a), Some(b)) => {
@@ -226,7 +205,7 @@ fn text_fallback_when_bx_is_unknown() {
     assert!(s.text_mode);
     // TX resolution is 0.01 mm.
     for f in &got[1..] {
-        let src = &feed[f.frame_no as usize % feed.len()];
+        let src = feed.frame(f.frame_no);
         for (a, b) in f.markers.iter().zip(&src.markers) {
             if let (Some(a), Some(b)) = (a, b) {
                 assert!((a - b).norm() < 2e-5);

@@ -86,3 +86,58 @@ impl<I: Iterator<Item = MarkerFrame> + Send> FrameFeed for IterFeed<I> {
         self.frames.next()
     }
 }
+
+/// A deterministic test pattern: `n` markers on horizontal circles of different radii and
+/// speeds (labels `T01`...), marker 4 (index 3) hidden every 50th frame. Frame `k` can be
+/// recomputed with [`PatternFeed::frame`] to check what a host received.
+pub struct PatternFeed {
+    labels: Arc<[String]>,
+    rate_hz: f64,
+    next: u64,
+}
+
+impl PatternFeed {
+    pub fn new(n: usize, rate_hz: f64) -> Self {
+        let labels: Arc<[String]> = (1..=n)
+            .map(|i| format!("T{i:02}"))
+            .collect::<Vec<_>>()
+            .into();
+        PatternFeed {
+            labels,
+            rate_hz,
+            next: 0,
+        }
+    }
+
+    /// Frame `k` of the pattern.
+    pub fn frame(&self, k: u64) -> MarkerFrame {
+        let t = k as f64 / self.rate_hz;
+        let mut f = MarkerFrame::empty(self.labels.clone(), t, k);
+        for (i, m) in f.markers.iter_mut().enumerate() {
+            let (r, w) = (0.1 + 0.02 * i as f64, 1.0 + 0.1 * i as f64);
+            let p = nalgebra::Point3::new(
+                r * (w * t).cos() + 0.3 * i as f64,
+                1.0 + 0.05 * i as f64,
+                r * (w * t).sin(),
+            );
+            *m = Some(p);
+        }
+        if k % 50 == 0 && f.markers.len() > 3 {
+            f.markers[3] = None;
+        }
+        f
+    }
+}
+
+impl FrameFeed for PatternFeed {
+    fn labels(&self) -> Arc<[String]> {
+        self.labels.clone()
+    }
+    fn rate_hz(&self) -> f64 {
+        self.rate_hz
+    }
+    fn next_frame(&mut self) -> Option<MarkerFrame> {
+        self.next += 1;
+        Some(self.frame(self.next - 1))
+    }
+}

@@ -17,7 +17,7 @@ pub mod feed;
 
 pub use device::{Delivery, DeviceConfig, DeviceStats, MarkerMode};
 pub use faults::Faults;
-pub use feed::{FrameFeed, IterFeed, VecFeed};
+pub use feed::{FrameFeed, IterFeed, PatternFeed, VecFeed};
 
 use device::{After, Device};
 use serialport::{SerialPort, TTYPort};
@@ -71,6 +71,8 @@ pub enum EmulatorError {
 struct Shared {
     stop: AtomicBool,
     reset: AtomicBool,
+    /// Read commands but answer nothing (a device gone quiet).
+    silent: AtomicBool,
     path: Mutex<PathBuf>,
     stats: Mutex<DeviceStats>,
 }
@@ -93,6 +95,7 @@ impl Emulator {
         let shared = Arc::new(Shared {
             stop: AtomicBool::new(false),
             reset: AtomicBool::new(false),
+            silent: AtomicBool::new(false),
             path: Mutex::new(path.clone()),
             stats: Mutex::new(DeviceStats::default()),
         });
@@ -132,6 +135,7 @@ impl Emulator {
         let shared = Shared {
             stop: AtomicBool::new(false),
             reset: AtomicBool::new(false),
+            silent: AtomicBool::new(false),
             path: Mutex::new(PathBuf::from(port.name().unwrap_or_default())),
             stats: Mutex::new(DeviceStats::default()),
         };
@@ -147,6 +151,11 @@ impl EmulatorHandle {
             shared.reset.store(true, Ordering::SeqCst);
             Ok(())
         }))
+    }
+
+    /// Makes the device stop answering (or answer again).
+    pub fn set_silent(&self, on: bool) {
+        self.shared.silent.store(on, Ordering::SeqCst);
     }
 
     /// Path of the current pty (changes after a hang-up unless a link is used).
@@ -279,6 +288,10 @@ fn run(mut end: Endpoint, cfg: EmulatorConfig, shared: &Shared) -> Result<(), Em
             }
             Err(e) => return Err(e.into()),
         };
+        if shared.silent.load(Ordering::SeqCst) {
+            line.clear();
+            continue;
+        }
         for &b in &buf[..n] {
             match b {
                 0 => {
