@@ -1,4 +1,418 @@
-//! TODO(owner of this module): replace this placeholder.
+//! `bipmirror solve`: the posture of every frame of a recording (C3D, TRC, CSV) or of the
+//! synthetic walking subject, written as CSV (`time,q1,…,q25`, SI units) and/or an OpenSim
+//! `.mot` (named coordinates, degrees for angles), with a summary or `--json` statistics.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use bip_capture::MarkerFrame;
+use bip_capture::files::{self, Axis, LengthUnit, ReadOptions};
+use bip_capture::synthetic::{Subject, SubjectConfig};
+use bip_model::{LimitSet, MarkerSet, Model, NQ, Q};
+use bip_posture::angles::{difference, is_rotation};
+use bip_posture::{DimensionMode, Posture, Solver, SolverConfig};
+use indicatif::{ProgressBar, ProgressStyle};
+
 use super::CliResult;
-#[derive(clap::Args, Default)] pub struct SolveArgs {}
-pub fn run(_a: SolveArgs) -> CliResult { Err("not built yet".into()) }
+
+#[derive(clap::Args)]
+pub struct SolveArgs {
+    /// Recording to solve (.c3d, .trc, .csv). Omit with --synthetic.
+    pub input: Option<PathBuf>,
+    /// Output: OUTPUT.csv and OUTPUT.mot, or only the one named by its extension.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Solve this many seconds of the synthetic walking subject instead of a file.
+    #[arg(long, value_name = "SECONDS", conflicts_with = "input")]
+    pub synthetic: Option<f64>,
+    /// Marker noise of the synthetic subject [mm].
+    #[arg(long, default_value_t = 0.0, requires = "synthetic")]
+    pub noise_mm: f64,
+    /// Marker set: report13, all19 or a marker-set file (RON).
+    #[arg(long, default_value = "report13")]
+    pub markers: String,
+    /// Body dimensions: estimated on every frame, or calibrated once on the first frames.
+    #[arg(long, value_enum, default_value_t = DimsArg::Calibrated)]
+    pub dims: DimsArg,
+    /// Frames of the calibration window (with --dims calibrated).
+    #[arg(long, default_value_t = 300)]
+    pub window: usize,
+    /// Also calibrate the local offsets of user markers (with --dims calibrated).
+    #[arg(long)]
+    pub calibrate_offsets: bool,
+    /// Joint limits: human ranges or the robot's stops.
+    #[arg(long, value_enum, default_value_t = LimitsArg::Human)]
+    pub limits: LimitsArg,
+    /// Weight of the prior along unobserved directions [m² per unit²].
+    #[arg(long)]
+    pub prior_weight: Option<f64>,
+    /// Gauss-Newton iterations per frame at most.
+    #[arg(long)]
+    pub max_iterations: Option<usize>,
+    /// Lab up axis of the file (e.g. +Z), overriding what the file says.
+    #[arg(long)]
+    pub up_axis: Option<Axis>,
+    /// Length unit of the file (m, cm, mm), overriding what the file says.
+    #[arg(long)]
+    pub units: Option<LengthUnit>,
+    /// Print machine-readable statistics (JSON) instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DimsArg {
+    Free,
+    Calibrated,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LimitsArg {
+    Human,
+    Robot,
+}
+
+/// What `--json` prints.
+#[derive(serde::Serialize)]
+struct Stats {
+    frames: usize,
+    rate_hz: f64,
+    marker_set: String,
+    solve_time_us_median: f64,
+    solve_time_us_p99: f64,
+    solve_time_us_max: f64,
+    iterations_mean: f64,
+    iterations_max: u32,
+    residual_rms_m: f64,
+    residual_max_m: f64,
+    converged_frames: usize,
+    flagged_frames: usize,
+    rank_deficient_frames: usize,
+    held_frames: usize,
+    dims_m: [f64; 4],
+    calibration_rms_m: Option<f64>,
+    /// Synthetic input only: RMS error of the joint and pelvis angles against the truth.
+    truth_angle_rms_deg: Option<f64>,
+    outputs: Vec<PathBuf>,
+}
+
+/// Frames to solve, with the ground truth when synthetic.
+struct Input {
+    frames: Vec<MarkerFrame>,
+    labels: Arc<[String]>,
+    rate_hz: f64,
+    truth: Option<Vec<Q>>,
+}
+
+pub fn run(a: SolveArgs) -> CliResult {
+    let model = Model::bip2000();
+    let set = marker_set(&a.markers, &model)?;
+    let input = load_input(&a, &model, &set)?;
+    let cfg = solver_config(&a)?;
+    let mut solver = Solver::try_new(model.clone(), set, cfg)?;
+    solver.check_labels(&input.labels)?;
+
+    let bar = if a.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(input.frames.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} solving [{bar:40}] {pos}/{len} frames ({per_sec}, {eta})",
+        )?
+        .progress_chars("=> "),
+    );
+    let mut postures = Vec::with_capacity(input.frames.len());
+    for (k, f) in input.frames.iter().enumerate() {
+        postures.push(solver.solve(f));
+        if k % 256 == 0 {
+            bar.set_position(k as u64);
+        }
+    }
+    bar.finish_and_clear();
+
+    let outputs = output_paths(&a.output);
+    for path in &outputs {
+        let text = if path.extension().is_some_and(|e| e == "mot") {
+            mot_text(&model, &input.frames, &postures)
+        } else {
+            csv_text(&input.frames, &postures)
+        };
+        std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    let stats = statistics(&solver, &input, &postures, outputs);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&stats)?);
+    } else {
+        print_summary(&stats);
+    }
+    Ok(())
+}
+
+fn marker_set(name: &str, model: &Model) -> Result<MarkerSet, Box<dyn std::error::Error>> {
+    Ok(match name {
+        "report13" => MarkerSet::report13(model),
+        "all19" => MarkerSet::all19(model),
+        path => MarkerSet::load(path, model)?,
+    })
+}
+
+fn solver_config(a: &SolveArgs) -> Result<SolverConfig, Box<dyn std::error::Error>> {
+    let mut cfg = SolverConfig {
+        dims: match a.dims {
+            DimsArg::Free => DimensionMode::Free,
+            DimsArg::Calibrated => DimensionMode::Calibrated {
+                window_frames: a.window,
+            },
+        },
+        limits: match a.limits {
+            LimitsArg::Human => LimitSet::Human,
+            LimitsArg::Robot => LimitSet::Robot,
+        },
+        calibrate_offsets: a.calibrate_offsets,
+        ..SolverConfig::default()
+    };
+    if let Some(w) = a.prior_weight {
+        cfg.prior_weight = w;
+    }
+    if let Some(n) = a.max_iterations {
+        cfg.max_iterations = n;
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+fn load_input(
+    a: &SolveArgs,
+    model: &Arc<Model>,
+    set: &MarkerSet,
+) -> Result<Input, Box<dyn std::error::Error>> {
+    if let Some(seconds) = a.synthetic {
+        let tags = set
+            .labels()
+            .iter()
+            .map(|l| l.strip_prefix('T').and_then(|n| n.parse::<usize>().ok()))
+            .collect::<Option<Vec<usize>>>()
+            .ok_or("--synthetic needs a marker set of model tags (report13 or all19)")?;
+        let cfg = SubjectConfig {
+            duration_s: seconds,
+            noise_std_m: a.noise_mm * 1e-3,
+            tags,
+            ..SubjectConfig::default()
+        };
+        let mut subject = Subject::new(model.clone(), cfg)?;
+        let n = subject.len();
+        let frames: Vec<MarkerFrame> = (0..n).map(|i| subject.frame(i)).collect();
+        let truth = (0..n).map(|i| subject.truth(i)).collect();
+        return Ok(Input {
+            labels: subject.labels(),
+            rate_hz: subject.rate_hz(),
+            frames,
+            truth: Some(truth),
+        });
+    }
+    let path = a
+        .input
+        .as_deref()
+        .ok_or("give an INPUT recording or --synthetic SECONDS")?;
+    let opts = ReadOptions {
+        up_axis: a.up_axis,
+        units: a.units,
+        ..ReadOptions::default()
+    };
+    let rec = files::read(path, &opts)?;
+    if rec.frames.is_empty() {
+        return Err(format!("{} has no frames", path.display()).into());
+    }
+    Ok(Input {
+        labels: rec.labels.clone(),
+        rate_hz: rec.rate_hz,
+        frames: rec.frames,
+        truth: None,
+    })
+}
+
+/// `out.csv` / `out.mot` as given, or both when the name has no such extension.
+fn output_paths(output: &Path) -> Vec<PathBuf> {
+    match output.extension().and_then(|e| e.to_str()) {
+        Some("csv") | Some("mot") => vec![output.to_path_buf()],
+        _ => ["csv", "mot"]
+            .iter()
+            .map(|ext| {
+                let mut p = output.as_os_str().to_owned();
+                p.push(".");
+                p.push(ext);
+                PathBuf::from(p)
+            })
+            .collect(),
+    }
+}
+
+fn csv_text(frames: &[MarkerFrame], postures: &[Posture]) -> String {
+    let mut s = String::from("time");
+    for i in 1..=NQ {
+        let _ = write!(s, ",q{i}");
+    }
+    s.push('\n');
+    for (f, p) in frames.iter().zip(postures) {
+        let _ = write!(s, "{}", f.time);
+        for v in &p.q {
+            let _ = write!(s, ",{v}");
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Whether q index `i` is an angle (joints and pelvis rotations) rather than a length.
+fn is_angle(i: usize) -> bool {
+    i < 15 || is_rotation(i)
+}
+
+/// OpenSim motion file: named coordinates, angles in degrees, lengths in metres.
+fn mot_text(model: &Model, frames: &[MarkerFrame], postures: &[Posture]) -> String {
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        "bipmirror_posture\nversion=1\nnRows={}\nnColumns={}\ninDegrees=yes\n\n\
+         Units are S.I. units (second, meters, Newtons, ...)\n\
+         If the header above contains a line with 'inDegrees', this indicates whether rotational values are in degrees (yes) or radians (no).\n\n\
+         endheader\ntime",
+        postures.len(),
+        NQ + 1
+    );
+    for i in 0..NQ {
+        let _ = write!(s, "\t{}", model.q_name(i));
+    }
+    s.push('\n');
+    for (f, p) in frames.iter().zip(postures) {
+        let _ = write!(s, "{:.6}", f.time);
+        for (i, v) in p.q.iter().enumerate() {
+            let v = if is_angle(i) { v.to_degrees() } else { *v };
+            let _ = write!(s, "\t{v:.8}");
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[k.min(sorted.len() - 1)]
+}
+
+fn statistics(
+    solver: &Solver,
+    input: &Input,
+    postures: &[Posture],
+    outputs: Vec<PathBuf>,
+) -> Stats {
+    let mut times: Vec<f64> = postures.iter().map(|p| p.report.solve_time_us).collect();
+    times.sort_by(f64::total_cmp);
+    let n = postures.len().max(1) as f64;
+    let fitted: Vec<&Posture> = postures
+        .iter()
+        .filter(|p| p.report.markers_used > 0 && p.report.iterations > 0)
+        .collect();
+    let residual_rms = (fitted
+        .iter()
+        .map(|p| p.report.residual_rms_m.powi(2))
+        .sum::<f64>()
+        / fitted.len().max(1) as f64)
+        .sqrt();
+    let truth_angle_rms_deg = input.truth.as_ref().map(|truth| {
+        let (mut sum, mut count) = (0.0, 0usize);
+        for (p, t) in postures.iter().zip(truth) {
+            let d = difference(&p.q, t);
+            for i in (0..NQ).filter(|&i| is_angle(i)) {
+                sum += d[i] * d[i];
+                count += 1;
+            }
+        }
+        (sum / count.max(1) as f64).sqrt().to_degrees()
+    });
+    let count = |bit: u32| {
+        postures
+            .iter()
+            .filter(|p| p.report.flags.contains(bit))
+            .count()
+    };
+    Stats {
+        frames: postures.len(),
+        rate_hz: input.rate_hz,
+        marker_set: solver.marker_set().name().to_string(),
+        solve_time_us_median: percentile(&times, 0.5),
+        solve_time_us_p99: percentile(&times, 0.99),
+        solve_time_us_max: times.last().copied().unwrap_or(0.0),
+        iterations_mean: postures
+            .iter()
+            .map(|p| p.report.iterations as f64)
+            .sum::<f64>()
+            / n,
+        iterations_max: postures
+            .iter()
+            .map(|p| p.report.iterations)
+            .max()
+            .unwrap_or(0),
+        residual_rms_m: residual_rms,
+        residual_max_m: fitted
+            .iter()
+            .map(|p| p.report.residual_max_m)
+            .fold(0.0, f64::max),
+        converged_frames: postures.iter().filter(|p| p.report.converged).count(),
+        flagged_frames: postures
+            .iter()
+            .filter(|p| p.report.flags.is_flagged())
+            .count(),
+        rank_deficient_frames: count(bip_posture::PostureFlags::RANK_DEFICIENT),
+        held_frames: count(bip_posture::PostureFlags::HELD_PREDICTION),
+        dims_m: solver.dims(),
+        calibration_rms_m: solver.calibration().map(|c| c.rms_m),
+        truth_angle_rms_deg,
+        outputs,
+    }
+}
+
+fn print_summary(s: &Stats) {
+    println!(
+        "solved {} frames at {} Hz with marker set {}",
+        s.frames, s.rate_hz, s.marker_set
+    );
+    println!(
+        "  solve time: median {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        s.solve_time_us_median, s.solve_time_us_p99, s.solve_time_us_max
+    );
+    println!(
+        "  iterations: mean {:.2}, max {}",
+        s.iterations_mean, s.iterations_max
+    );
+    println!(
+        "  residual: RMS {:.3} mm, max {:.3} mm",
+        s.residual_rms_m * 1e3,
+        s.residual_max_m * 1e3
+    );
+    println!(
+        "  frames: {} converged, {} flagged ({} rank-deficient, {} held)",
+        s.converged_frames, s.flagged_frames, s.rank_deficient_frames, s.held_frames
+    );
+    let d = s.dims_m;
+    print!(
+        "  body dimensions: hip half-width {:.4} m, femur {:.4} m, tibia {:.4} m, ankle height {:.4} m",
+        d[0], d[1], d[2], d[3]
+    );
+    match s.calibration_rms_m {
+        Some(rms) => println!(" (calibrated, RMS {:.3} mm)", rms * 1e3),
+        None => println!(),
+    }
+    if let Some(e) = s.truth_angle_rms_deg {
+        println!("  against the synthetic truth: angle RMS {e:.4} deg");
+    }
+    for p in &s.outputs {
+        println!("  wrote {}", p.display());
+    }
+}
