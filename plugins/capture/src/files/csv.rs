@@ -18,6 +18,8 @@ pub enum CsvError {
         column: usize,
         text: String,
     },
+    #[error("line {line}: rows hold fewer cells than the header's {markers} markers need")]
+    RowsTooShort { line: usize, markers: usize },
     #[error("cannot tell the frame rate: {reason}")]
     NoRate { reason: String },
     #[error(transparent)]
@@ -40,7 +42,7 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, CsvError> {
             reason: "first column must be `time`".into(),
         });
     }
-    if (cols.len() - 1) % 3 != 0 {
+    if !(cols.len() - 1).is_multiple_of(3) {
         return Err(CsvError::BadHeader {
             reason: format!(
                 "{} coordinate columns is not a multiple of 3",
@@ -87,7 +89,15 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, CsvError> {
             })
     };
     let mut frames = Vec::new();
+    // Each marker slot must be paid for by a byte of the file (see the TRC reader).
+    let mut slot_budget = bytes.len();
     for (k, line) in lines {
+        slot_budget = slot_budget
+            .checked_sub(labels.len())
+            .ok_or(CsvError::RowsTooShort {
+                line: k + 1,
+                markers: labels.len(),
+            })?;
         let c: Vec<&str> = line.split(',').collect();
         let t = cell(c[0], k + 1, 1)?.ok_or_else(|| CsvError::BadNumber {
             line: k + 1,

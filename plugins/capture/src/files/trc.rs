@@ -26,6 +26,8 @@ pub enum TrcError {
         column: usize,
         text: String,
     },
+    #[error("line {line}: rows hold fewer cells than NumMarkers ({markers}) needs")]
+    RowsTooShort { line: usize, markers: usize },
     #[error("no usable frame rate (DataRate {rate})")]
     NoRate { rate: f64 },
     #[error(transparent)]
@@ -95,6 +97,9 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
         Ok(n) if n >= 0.0 && n <= (bytes.len() as f64) => n as usize,
         _ => raw_labels.len(),
     };
+    // Every marker slot of every row must be paid for by at least one byte of the file, so a
+    // header count cannot make the reader allocate more than the file can hold.
+    let mut slot_budget = bytes.len() + n_markers;
     let mut warnings = Vec::new();
     if raw_labels.len() != n_markers {
         warnings.push(format!(
@@ -125,6 +130,12 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
             continue;
         }
         let i = frames.len();
+        slot_budget = slot_budget
+            .checked_sub(n_markers)
+            .ok_or(TrcError::RowsTooShort {
+                line: line_no,
+                markers: n_markers,
+            })?;
         let frame_no = number(c[0], line_no, 1)?
             .map(|f| f.max(0.0) as u64)
             .unwrap_or(i as u64 + 1);

@@ -124,10 +124,10 @@ fn compare(rec: &Recording, d: &Value) -> Vec<String> {
     if ours[..labels.len()] != labels[..] {
         bad.push("labels differ".into());
     }
-    if let Some(r) = d["rate"].as_f64() {
-        if !close(rec.rate_hz, r, 1e-6) {
-            bad.push(format!("rate {} vs {r}", rec.rate_hz));
-        }
+    if let Some(r) = d["rate"].as_f64()
+        && !close(rec.rate_hz, r, 1e-6)
+    {
+        bad.push(format!("rate {} vs {r}", rec.rate_hz));
     }
     let missing: Vec<u64> = d["missing"]
         .as_array()
@@ -171,10 +171,10 @@ fn compare(rec: &Recording, d: &Value) -> Vec<String> {
             .filter_map(|f| f.markers[p])
             .map(|q| q.x + q.y + q.z)
             .sum();
-        if let Some(s) = s.as_f64() {
-            if !close(ours, s, 1e-6) {
-                bad.push(format!("sum of point {p}: {ours} vs {s}"));
-            }
+        if let Some(s) = s.as_f64()
+            && !close(ours, s, 1e-6)
+        {
+            bad.push(format!("sum of point {p}: {ours} vs {s}"));
         }
     }
     let channels = d["analog_channels"].as_u64().unwrap() as usize;
@@ -191,10 +191,10 @@ fn compare(rec: &Recording, d: &Value) -> Vec<String> {
             let i = s["index"].as_u64().unwrap() as usize;
             for (c, v) in s["values"].as_array().unwrap().iter().enumerate() {
                 let ours = a.value(i, c).unwrap();
-                if let Some(v) = v.as_f64() {
-                    if !close(ours, v, 1e-5) {
-                        bad.push(format!("analog sample {i} channel {c}: {ours} vs {v}"));
-                    }
+                if let Some(v) = v.as_f64()
+                    && !close(ours, v, 1e-5)
+                {
+                    bad.push(format!("analog sample {i} channel {c}: {ours} vs {v}"));
                 }
             }
         }
@@ -430,7 +430,7 @@ fn sample_recording() -> Recording {
         .map(|i| {
             let mut f = MarkerFrame::empty(labels.clone(), i as f64 / rate, i);
             for (m, slot) in f.markers.iter_mut().enumerate() {
-                if (i as usize + m) % 9 != 0 {
+                if !(i as usize + m).is_multiple_of(9) {
                     let t = i as f64 / rate;
                     *slot = Some(Point3::new(
                         0.8 * t + 0.1 * m as f64,
@@ -691,7 +691,7 @@ fn child_labels() -> Arc<[String]> {
 fn child_frame(labels: &Arc<[String]>, i: u64) -> MarkerFrame {
     let mut f = MarkerFrame::empty(labels.clone(), i as f64 / 600.0, i);
     for (m, slot) in f.markers.iter_mut().enumerate() {
-        if (i + m as u64) % 7 != 0 {
+        if !(i + m as u64).is_multiple_of(7) {
             *slot = Some(Point3::new(
                 1e-3 * i as f64 + m as f64,
                 0.1 * m as f64,
@@ -912,4 +912,48 @@ fn recover_stops_cleanly_at_a_corrupt_record() {
     assert!(summary.dropped_bytes > 0);
     std::fs::write(&journal, b"not a journal").unwrap();
     assert!(recorder::recover(&journal, &dir.path().join("r2.c3d")).is_err());
+}
+
+#[path = "../../examples/fuzz_readers/mutate.rs"]
+mod mutate;
+
+/// A short deterministic run of the fuzzer's mutations (the long runs are in docs/fuzzing.md):
+/// every mutated file reads or fails with an error, never a panic.
+#[test]
+fn mutated_samples_never_panic() {
+    use rand::SeedableRng;
+    let Some(dir) = data_dir() else { return };
+    let seeds = [
+        (dir.join("c3d/c3d.org/sample02/pc_int.c3d"), Format::C3d),
+        (dir.join("c3d/c3d.org/sample02/dec_real.c3d"), Format::C3d),
+        (dir.join("c3d/c3d.org/sample02/sgi_int.c3d"), Format::C3d),
+        (dir.join("c3d/ezc3d-testFiles/FP_Type3.c3d"), Format::C3d),
+        (
+            dir.join("walking/opensim-gait2354/subject01_walk1.trc"),
+            Format::Trc,
+        ),
+    ];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (mut ok, mut rejected) = (0, 0);
+    for (path, format) in &seeds {
+        let base = std::fs::read(path).unwrap();
+        let runs = if *format == Format::Trc { 60 } else { 300 };
+        for _ in 0..runs {
+            let mut input = base.clone();
+            mutate::mutate(&mut rng, &mut input, 2048, *format == Format::Trc);
+            match files::read_bytes(&input, *format, &ReadOptions::default()) {
+                Ok(rec) => {
+                    ok += 1;
+                    assert!(
+                        rec.frames
+                            .iter()
+                            .all(|f| f.markers.len() == rec.labels.len())
+                    );
+                }
+                Err(_) => rejected += 1,
+            }
+        }
+    }
+    println!("mutated inputs: {ok} read, {rejected} rejected");
+    assert!(ok > 0 && rejected > 0);
 }

@@ -50,8 +50,8 @@ impl Params {
             offset,
             reason: reason.to_string(),
         };
-        let mut groups: Vec<(i8, String)> = Vec::new();
-        let mut raw: Vec<(i8, Param)> = Vec::new();
+        let mut groups: Vec<(i16, String)> = Vec::new();
+        let mut raw: Vec<(i16, Param)> = Vec::new();
         let mut pos = start + 4;
         loop {
             let (Some(nlen), Some(id)) = (r.u8(pos), r.u8(pos + 1)) else {
@@ -85,7 +85,8 @@ impl Params {
                     .ok_or_else(|| bad(p, "group description past the end"))?
                     as usize;
                 item_end = p + 1 + dlen;
-                groups.push((-id, name));
+                // As i16: group id −128 has no positive i8.
+                groups.push((-(id as i16), name));
             } else {
                 let kind = r
                     .u8(p)
@@ -118,7 +119,7 @@ impl Params {
                 let description = bytes.get(p + 1..p + 1 + dlen).map(text).unwrap_or_default();
                 item_end = p + 1 + dlen;
                 raw.push((
-                    id,
+                    id as i16,
                     Param {
                         group: String::new(),
                         name,

@@ -46,11 +46,11 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, C3dError> {
     let frame_bytes = (4 * n_points + analog_words) * word;
     let offset = (data_start - 1) * 512;
     let declared = declared_frames(&h, &params);
-    let available = if frame_bytes == 0 {
-        0
-    } else {
-        bytes.len().saturating_sub(offset) / frame_bytes
-    };
+    let available = bytes
+        .len()
+        .saturating_sub(offset)
+        .checked_div(frame_bytes)
+        .unwrap_or(0);
     let n_frames = declared.min(available);
     if n_frames < declared {
         warnings.push(format!(
@@ -191,10 +191,11 @@ fn declared_frames(h: &Header, params: &Params) -> usize {
     if let Some(f) = params
         .counts("POINT", "FRAMES")
         .and_then(|v| v.first().copied())
+        && f.is_finite()
+        && f as usize > n
+        && (h.last_frame == u16::MAX || f > 65535.0)
     {
-        if f.is_finite() && f as usize > n && (h.last_frame == u16::MAX || f > 65535.0) {
-            n = f as usize;
-        }
+        n = f as usize;
     }
     let field = |name: &str| {
         let v = params.counts("TRIAL", name)?;

@@ -29,15 +29,15 @@ pub fn write(rec: &Recording, opts: &WriteOptions) -> Result<Vec<u8>, C3dError> 
         .map_err(|_| too_large("analog values per frame", analog_words, 65535))?;
     let per_frame16 = u16::try_from(per_frame)
         .map_err(|_| too_large("analog samples per frame", per_frame, 65535))?;
-    if let Some(a) = &rec.analog {
-        if a.raw.len() != n_frames * analog_words {
-            return Err(C3dError::Data {
-                reason: format!(
-                    "{} analog values for {n_frames} frames × {analog_words}",
-                    a.raw.len()
-                ),
-            });
-        }
+    if let Some(a) = &rec.analog
+        && a.raw.len() != n_frames * analog_words
+    {
+        return Err(C3dError::Data {
+            reason: format!(
+                "{} analog values for {n_frames} frames × {analog_words}",
+                a.raw.len()
+            ),
+        });
     }
     let conversion = Conversion::new(opts.units, LabAxes::MODEL);
     // Negative: float storage. Its magnitude only scales residuals, which we write as 0 or −1.
