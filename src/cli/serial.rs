@@ -1,15 +1,16 @@
 //! `bipmirror emulate` (a virtual NDI tracker) and `bipmirror record` (a live device to C3D).
 
 use super::CliResult;
-use bip_capture::MarkerFrame;
 use bip_capture::ndi::emulator::{
     Delivery, EmulatorConfig, Faults, FrameFeed, IterFeed, MarkerMode, VecFeed,
 };
 use bip_capture::ndi::{DriverConfig, Emulator, LabelMode, ResetOp, Tracker};
+use bip_capture::recorder::Recorder;
 use bip_capture::synthetic::{Subject, SubjectConfig};
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 #[derive(clap::Args)]
@@ -178,52 +179,67 @@ pub fn record(a: RecordArgs) -> CliResult {
         tracker.rate_hz(),
         tracker.stats().baud
     );
-    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stop = Arc::new(AtomicBool::new(false));
     if a.seconds.is_none() {
         eprintln!("recording; press Enter to stop");
         let s = stop.clone();
         std::thread::spawn(move || {
             let mut line = String::new();
             let _ = std::io::stdin().read_line(&mut line);
-            s.store(true, std::sync::atomic::Ordering::SeqCst);
+            s.store(true, Ordering::SeqCst);
         });
     }
+    // Frames go to a crash-safe journal as they arrive; the C3D is written when recording stops
+    // (after a crash: `bipmirror recover JOURNAL`).
+    let journal = a.output.with_extension("journal");
+    let mut rec = Recorder::create(&journal, labels, tracker.rate_hz())?;
+    eprintln!("journal: {}", journal.display());
     let start = Instant::now();
-    let mut frames: Vec<MarkerFrame> = Vec::new();
     let bar = indicatif::ProgressBar::new_spinner();
-    while !stop.load(std::sync::atomic::Ordering::SeqCst)
+    let mut failure = None;
+    while !stop.load(Ordering::SeqCst)
         && a.seconds.is_none_or(|s| start.elapsed().as_secs_f64() < s)
     {
-        if let Ok(f) = tracker.frames().recv_timeout(Duration::from_millis(100)) {
-            frames.push(f);
-            if frames.len() % 100 == 0 {
-                let s = tracker.stats();
-                bar.set_message(format!(
-                    "{} frames, {:.0} /s, {} dropped",
-                    s.frames, s.achieved_hz, s.dropped
-                ));
-                bar.tick();
-            }
+        let Ok(f) = tracker.frames().recv_timeout(Duration::from_millis(100)) else {
+            continue;
+        };
+        if let Err(e) = rec.push(&f) {
+            // A full disk or a failed write stops the recording; what was written is kept.
+            failure = Some(e);
+            break;
+        }
+        if rec.frames() % 100 == 0 {
+            let s = tracker.stats();
+            bar.set_message(format!(
+                "{} frames, {:.0} /s, {} dropped",
+                s.frames, s.achieved_hz, s.dropped
+            ));
+            bar.tick();
         }
     }
-    let rate = tracker.rate_hz();
     let stats = tracker.stop();
     bar.finish_and_clear();
-    let n = frames.len();
-    let rec =
-        bip_capture::files::Recording::new(labels, rate, frames, bip_capture::files::Format::C3d);
-    bip_capture::files::write(&a.output, &rec)?;
+    let summary = rec.finish(&a.output)?;
     eprintln!(
-        "{} frames to {} ({} dropped, {} corrupt, {} resyncs, {} reconnects)",
-        n,
+        "{} frames to {} ({} gap frames; driver: {} dropped, {} corrupt, {} resyncs, {} reconnects)",
+        summary.frames,
         a.output.display(),
+        summary.gap_frames,
         stats.dropped,
         stats.corrupt,
         stats.resyncs,
         stats.reconnects
     );
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&stats)?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "driver": stats, "recording": summary })
+            )?
+        );
     }
-    Ok(())
+    match failure {
+        Some(e) => Err(format!("recording stopped: {e} (the frames before were kept)").into()),
+        None => Ok(()),
+    }
 }

@@ -626,6 +626,7 @@ impl Reader {
                 reason: "no link".into(),
             })?;
             link.fill()?;
+            let corrupt_before = link.dec.counts.corrupt;
             let opts = if self.text_mode {
                 self.cfg.options & super::tx::SUPPORTED
             } else {
@@ -677,7 +678,13 @@ impl Reader {
                     None => {}
                 }
             }
-            // A request unanswered for too long was lost (cut reply, corrupt reply, silence).
+            // A corrupt reply answered (and lost) the oldest request: ask again at once.
+            if let Some(link) = &self.link {
+                for _ in corrupt_before..link.dec.counts.corrupt {
+                    self.sent.pop_front();
+                }
+            }
+            // A request unanswered for too long was lost (cut reply, silence).
             if self
                 .sent
                 .front()

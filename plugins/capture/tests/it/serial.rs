@@ -99,7 +99,7 @@ fn stream_with(
 ) -> (
     Vec<MarkerFrame>,
     bip_capture::ndi::TrackerStats,
-    Vec<MarkerFrame>,
+    PatternFeed,
 ) {
     let (path, emu, feed) = emulator(
         |c| {
