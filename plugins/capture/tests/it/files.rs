@@ -208,7 +208,9 @@ fn compare(rec: &Recording, d: &Value) -> Vec<String> {
         } else {
             for (i, e) in rec.events.iter().enumerate() {
                 let t = times[i].as_array().unwrap();
-                let want = t[0].as_f64().unwrap() * 60.0 + t[1].as_f64().unwrap();
+                // Ours count from the first stored frame (ezc3d's first_frame is 0-based).
+                let shift = d["first_frame"].as_f64().unwrap_or(0.0) / rec.rate_hz;
+                let want = t[0].as_f64().unwrap() * 60.0 + t[1].as_f64().unwrap() - shift;
                 if e.label != labels[i].as_str().unwrap()
                     || e.context != contexts.get(i).and_then(|c| c.as_str()).unwrap_or("")
                     || !close(e.time_s, want, 1e-6)

@@ -153,14 +153,16 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, C3dError> {
     }
 
     let analog = analog(&h, &params, rate, analog_raw, &mut warnings);
-    let events = events(&h, &params);
+    // C3D event times count from the trial's first frame; frames here start at 0 s.
+    let event_shift = (h.first_frame.max(1) - 1) as f64 / rate;
+    let events = events(&h, &params, event_shift);
     let details = vec![
         ("processor".to_string(), format!("{:?}", h.proc)),
         (
             "storage".to_string(),
             if float { "float" } else { "int16" }.to_string(),
         ),
-        ("point scale".to_string(), format!("{scale}")),
+        ("point scale".to_string(), format!("{}", scale as f32)),
         ("data start block".to_string(), data_start.to_string()),
         ("parameter groups".to_string(), params.groups.join(" ")),
     ];
@@ -296,8 +298,9 @@ fn analog(
     })
 }
 
-/// Events of the `EVENT` group (times are (minutes, seconds) pairs), else the header's.
-fn events(h: &Header, params: &Params) -> Vec<Event> {
+/// Events of the `EVENT` group (times are (minutes, seconds) pairs), else the header's, with
+/// `shift` (s) subtracted so that 0 s is the first stored frame.
+fn events(h: &Header, params: &Params, shift: f64) -> Vec<Event> {
     let labels = params.strings("EVENT", "LABELS").unwrap_or_default();
     let times = params.numbers("EVENT", "TIMES").unwrap_or_default();
     let n = params
@@ -313,7 +316,7 @@ fn events(h: &Header, params: &Params) -> Vec<Event> {
                 label: label.clone(),
                 context: String::new(),
                 description: String::new(),
-                time_s: *t as f64,
+                time_s: *t as f64 - shift,
             })
             .collect();
     }
@@ -324,7 +327,7 @@ fn events(h: &Header, params: &Params) -> Vec<Event> {
             label: labels.get(i).cloned().unwrap_or_default(),
             context: contexts.get(i).cloned().unwrap_or_default(),
             description: descriptions.get(i).cloned().unwrap_or_default(),
-            time_s: times[2 * i] * 60.0 + times[2 * i + 1],
+            time_s: times[2 * i] * 60.0 + times[2 * i + 1] - shift,
         })
         .collect()
 }
