@@ -6,7 +6,7 @@
 //! coordinate c of P on its frame f gives `∂P/∂local_c = R_f e_c`. Each of these is spread over
 //! q by the affine coefficients of the table; only ancestors of the point's frame contribute.
 
-use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 use crate::affine::Affine;
 use crate::body_point::BodyPoint;
@@ -68,10 +68,15 @@ impl Model {
         for j in 1..self.frames.len() {
             let f = &self.frames[j];
             let p = f.parent;
-            let local =
-                f.alpha_rot * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), f.theta.eval(q));
-            let rotation = data.pose[p].rotation * local;
-            let rm = *rotation.to_rotation_matrix().matrix();
+            let [ca, sa, cha, sha] = f.alpha_trig;
+            // One sin_cos of θ/2 gives both the matrix and the quaternion of Rx(α)·Rz(θ).
+            let (sh, ch) = (0.5 * f.theta.eval(q)).sin_cos();
+            let (st, ct) = (2.0 * sh * ch, ch * ch - sh * sh);
+            let local = Matrix3::new(ct, -st, 0.0, ca * st, ca * ct, -sa, sa * st, sa * ct, ca);
+            let local_q = Quaternion::new(cha * ch, sha * ch, -sha * sh, cha * sh);
+            let rm = data.rot[p] * local;
+            let rotation =
+                UnitQuaternion::new_unchecked(data.pose[p].rotation.into_inner() * local_q);
             let origin = data.pose[p].translation.vector
                 + data.rot[p].column(0) * f.r.eval(q)
                 + rm.column(2) * f.lambda.eval(q);
@@ -143,5 +148,36 @@ impl Model {
                 acc + (data.pose[j].translation.vector + data.rot[j] * f.body.com) * f.body.mass
             });
         Point3::from(first_moment / self.total_mass)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{Model, standing};
+
+    #[test]
+    fn pose_quaternions_agree_with_rotation_matrices() {
+        let model = Model::bip2000();
+        let mut data = model.new_data();
+        let mut q = standing();
+        for (i, v) in q.iter_mut().enumerate().take(21) {
+            *v = 0.1 * (i as f64 + 1.0).sin();
+        }
+        model.forward_kinematics(&mut data, &q);
+        for j in 0..model.n_frames() {
+            let from_quat = data
+                .frame_pose(j)
+                .rotation
+                .to_rotation_matrix()
+                .into_inner();
+            assert!(
+                (from_quat - data.frame_rotation(j)).norm() < 1e-12,
+                "frame {j}"
+            );
+            assert!((data.frame_pose(j).rotation.norm() - 1.0).abs() < 1e-12);
+        }
+        // Pelvis origin: (q16, q23 + q24 + q25 + q17, q18).
+        let o = data.frame_origin(6);
+        assert!((o - nalgebra::Vector3::new(q[15], 0.903 + q[16], q[17])).norm() < 1e-12);
     }
 }

@@ -2,7 +2,7 @@
 
 use std::sync::{Arc, OnceLock};
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 use crate::affine::Affine;
 use crate::body_point::BodyPoint;
@@ -61,7 +61,8 @@ pub struct Frame {
     pub(crate) name: String,
     pub(crate) parent: usize,
     pub(crate) alpha: f64,
-    pub(crate) alpha_rot: UnitQuaternion<f64>,
+    /// cos α, sin α, cos α/2, sin α/2: the constant part of the local rotation.
+    pub(crate) alpha_trig: [f64; 4],
     pub(crate) r: Affine,
     pub(crate) theta: Affine,
     pub(crate) lambda: Affine,

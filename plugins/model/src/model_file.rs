@@ -3,7 +3,7 @@
 //! Layout: see `assets/models/bip2000.ron`. Frames are listed from frame 1 (frame 0, the world,
 //! is implicit); q indices in the file are 1-based (`q: 4` is q4); lengths are affine in q.
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
 
 use crate::NQ;
@@ -222,7 +222,7 @@ fn build(spec: ModelSpec) -> Result<Model, ModelError> {
         name: "world".into(),
         parent: 0,
         alpha: 0.0,
-        alpha_rot: UnitQuaternion::identity(),
+        alpha_trig: [1.0, 0.0, 1.0, 0.0],
         r: Affine::constant(0.0),
         theta: Affine::constant(0.0),
         lambda: Affine::constant(0.0),
@@ -294,7 +294,12 @@ fn build_frame(j: usize, f: &FrameSpec) -> Result<Frame, ModelError> {
         name: f.name.clone(),
         parent: f.antecedent,
         alpha,
-        alpha_rot: UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha),
+        alpha_trig: [
+            alpha.cos(),
+            alpha.sin(),
+            (0.5 * alpha).cos(),
+            (0.5 * alpha).sin(),
+        ],
         r,
         theta,
         lambda,

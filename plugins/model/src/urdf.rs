@@ -173,7 +173,9 @@ pub fn positive_inertia(inertia: &Matrix3<f64>) -> Matrix3<f64> {
 }
 
 fn triple(v: &Vector3<f64>) -> String {
-    format!("{} {} {}", v.x, v.y, v.z)
+    // Rounding noise of the zero entries (1e-16, -0) is written as 0.
+    let clean = |x: f64| if x.abs() < 1e-12 { 0.0 } else { x };
+    format!("{} {} {}", clean(v.x), clean(v.y), clean(v.z))
 }
 
 #[cfg(test)]
