@@ -236,6 +236,19 @@ mod tests {
         assert_eq!(m.tag_index("T07"), Some(6));
         assert_eq!(m.q_name(3), "q4_r_hip_sagittal");
         assert!(m.limits(LimitSet::Robot)[19].is_free());
+        for i in 0..NQ {
+            assert!(
+                m.q_name(i).starts_with(&format!("q{}_", i + 1)),
+                "{}",
+                m.q_name(i)
+            );
+        }
+        // Knee stops (reference 1.6b) and the free pelvis in both sets.
+        assert_eq!(m.limits(LimitSet::Robot)[2], Bounds { lo: 0.11, hi: 1.41 });
+        for set in [LimitSet::Robot, LimitSet::Human] {
+            assert!((15..21).all(|i| m.limits(set)[i].is_free()));
+            assert!((0..15).chain(21..NQ).all(|i| !m.limits(set)[i].is_free()));
+        }
     }
 
     #[test]

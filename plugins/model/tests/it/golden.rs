@@ -77,3 +77,36 @@ fn centre_of_mass_and_mass_at_zero() {
     assert!((model.total_mass() - 104.81).abs() < 1e-9);
     assert_eq!(NQ, 25);
 }
+
+#[test]
+fn body_centres_and_com_inertias_match_the_reference_table() {
+    // Reference 1.4 (derived there from DynamicData.maple): COM in world and the diagonal of
+    // the COM inertia in world axes at q = 0, for frames 6 (pelvis), 9 (R thigh), 10 (R shank),
+    // 12 (R foot) and 23 (trunk).
+    let rows: [(usize, [f64; 3], [f64; 3]); 5] = [
+        (6, [-0.068, 0.891, 0.0], [0.049, 0.099, 0.088]),
+        (9, [-0.005, 0.743, 0.155], [0.109, 0.038, 0.101]),
+        (10, [-0.028, 0.341, 0.110], [0.073, 0.015, 0.068]),
+        (12, [0.019, 0.024, 0.110], [0.002, 0.019, 0.021]),
+        (23, [-0.013, 1.436, 0.009], [2.873, 1.248, 2.379]),
+    ];
+    let model = Model::bip2000();
+    let mut data = model.new_data();
+    model.forward_kinematics(&mut data, &standing());
+    for (j, com, diag) in rows {
+        let body = model.frame(j).body();
+        let r = data.frame_rotation(j);
+        let g = data.frame_origin(j) + r * body.com;
+        let i_world = r * body.inertia_com() * r.transpose();
+        for c in 0..3 {
+            assert!(
+                (g[c] - com[c]).abs() < 6e-4,
+                "frame {j} COM {g:?} vs {com:?}"
+            );
+            assert!(
+                (i_world[(c, c)] - diag[c]).abs() < 6e-4,
+                "frame {j} inertia {i_world} vs {diag:?}"
+            );
+        }
+    }
+}

@@ -44,16 +44,11 @@ fn wrong_antecedent_is_named() {
         r#"(name: "r_shank", antecedent: 9,"#,
         r#"(name: "r_shank", antecedent: 12,"#,
     );
-    match e {
-        ModelError::BadAntecedent { field, antecedent } => {
-            assert!(
-                field.contains("r_shank") && field.contains("antecedent"),
-                "{field}"
-            );
-            assert_eq!(antecedent, 12);
-        }
-        other => panic!("unexpected {other:?}"),
-    }
+    assert!(
+        matches!(&e, ModelError::BadAntecedent { field, antecedent: 12 }
+            if field.contains("r_shank") && field.ends_with("antecedent")),
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -62,16 +57,11 @@ fn wrong_q_index_is_named() {
         "joint: Revolute(q: 3, sign: -1.0)",
         "joint: Revolute(q: 26, sign: -1.0)",
     );
-    match e {
-        ModelError::BadQIndex { field, q } => {
-            assert!(
-                field.contains("r_shank") && field.contains("joint.q"),
-                "{field}"
-            );
-            assert_eq!(q, 26);
-        }
-        other => panic!("unexpected {other:?}"),
-    }
+    assert!(
+        matches!(&e, ModelError::BadQIndex { field, q: 26 }
+            if field.contains("r_shank") && field.ends_with("joint.q")),
+        "{e:?}"
+    );
     let e = broken("r: (q: [(23, 1.0)])", "r: (q: [(0, 1.0)])");
     assert!(
         matches!(&e, ModelError::BadQIndex { field, q: 0 } if field.ends_with(".r.q[0]")),
@@ -85,16 +75,11 @@ fn non_finite_number_is_named() {
         r#"(name: "trunk", antecedent: 22, alpha: -1.5707963267948966"#,
         r#"(name: "trunk", antecedent: 22, alpha: NaN"#,
     );
-    match e {
-        ModelError::NonFinite { field, value } => {
-            assert!(
-                field.contains("trunk") && field.ends_with("alpha"),
-                "{field}"
-            );
-            assert!(value.is_nan());
-        }
-        other => panic!("unexpected {other:?}"),
-    }
+    assert!(
+        matches!(&e, ModelError::NonFinite { field, value }
+            if field.contains("trunk") && field.ends_with("alpha") && value.is_nan()),
+        "{e:?}"
+    );
     let e = broken("(mass: 48.0,", "(mass: inf,");
     assert!(
         matches!(&e, ModelError::NonFinite { field, .. } if field.ends_with("body.mass")),
