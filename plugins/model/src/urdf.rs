@@ -11,6 +11,7 @@
 //! Inertias are about the centre of mass; eigenvalues below [`MIN_INERTIA`] (the coarse source
 //! data makes some light solids slightly indefinite) are raised to it. Every tag is a fixed link
 //! named after it (`T01` …). A frame carrying nothing (no joint, mass, tag or child) is left out.
+//! Links get a cylinder to each child joint and tag as visual geometry (a stick figure).
 
 use std::fmt::Write;
 
@@ -25,6 +26,9 @@ pub const MIN_INERTIA: f64 = 1e-4;
 
 /// Travel written for unbounded prismatic joints [m] (URDF requires limits there).
 pub const FREE_TRANSLATION_M: f64 = 100.0;
+
+/// Radius of the stick-figure cylinders drawn between joints [m].
+const BONE_RADIUS: f64 = 0.02;
 
 /// Effort and velocity written in every joint limit (URDF requires them; the source has no
 /// actuator data in these units).
@@ -49,7 +53,7 @@ pub fn export(model: &Model, dims: [f64; 4]) -> String {
         if j != 0 && carries_nothing(model, j) {
             continue;
         }
-        write_link(&mut out, model, j);
+        write_link(&mut out, model, j, &q0);
         if j == 0 {
             continue;
         }
@@ -131,33 +135,67 @@ fn joint_origin(model: &Model, j: usize, q0: &Q) -> (Vector3<f64>, Vector3<f64>)
     (xyz, Vector3::new(roll, pitch, yaw))
 }
 
-fn write_link(out: &mut String, model: &Model, j: usize) {
+fn write_link(out: &mut String, model: &Model, j: usize, q0: &Q) {
     let name = model.frame_name(j);
     let body = model.frame(j).body();
-    if body.mass <= 0.0 {
+    // Sticks to the child joints (not along the virtual pelvis translations) and to the tags.
+    let bones: Vec<Vector3<f64>> = (1..model.n_frames())
+        .filter(|&k| model.frame_parent(k) == Some(j) && !carries_nothing(model, k))
+        .filter(|&k| !matches!(model.frame(k).joint(), Joint::Prismatic { .. }))
+        .map(|k| joint_origin(model, k, q0).0)
+        .chain(
+            (0..model.n_tags())
+                .map(|t| model.tag_point(t))
+                .filter(|p| p.frame == j)
+                .map(|p| p.local_at(q0)),
+        )
+        .filter(|d| d.norm() > BONE_RADIUS)
+        .collect();
+    if body.mass <= 0.0 && bones.is_empty() {
         let _ = writeln!(out, r#"  <link name="{name}"/>"#);
         return;
     }
-    let i = positive_inertia(&body.inertia_com());
     let _ = writeln!(out, r#"  <link name="{name}">"#);
-    let _ = writeln!(out, "    <inertial>");
-    let _ = writeln!(
-        out,
-        r#"      <origin xyz="{}" rpy="0 0 0"/>"#,
-        triple(&body.com)
-    );
-    let _ = writeln!(out, r#"      <mass value="{}"/>"#, body.mass);
-    let _ = writeln!(
-        out,
-        r#"      <inertia ixx="{}" ixy="{}" ixz="{}" iyy="{}" iyz="{}" izz="{}"/>"#,
-        i[(0, 0)],
-        i[(0, 1)],
-        i[(0, 2)],
-        i[(1, 1)],
-        i[(1, 2)],
-        i[(2, 2)]
-    );
-    let _ = writeln!(out, "    </inertial>");
+    if body.mass > 0.0 {
+        let i = positive_inertia(&body.inertia_com());
+        let _ = writeln!(out, "    <inertial>");
+        let _ = writeln!(
+            out,
+            r#"      <origin xyz="{}" rpy="0 0 0"/>"#,
+            triple(&body.com)
+        );
+        let _ = writeln!(out, r#"      <mass value="{}"/>"#, body.mass);
+        let _ = writeln!(
+            out,
+            r#"      <inertia ixx="{}" ixy="{}" ixz="{}" iyy="{}" iyz="{}" izz="{}"/>"#,
+            i[(0, 0)],
+            i[(0, 1)],
+            i[(0, 2)],
+            i[(1, 1)],
+            i[(1, 2)],
+            i[(2, 2)]
+        );
+        let _ = writeln!(out, "    </inertial>");
+    }
+    for d in bones {
+        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &d).unwrap_or_else(|| {
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+        });
+        let (roll, pitch, yaw) = rot.euler_angles();
+        let _ = writeln!(out, "    <visual>");
+        let _ = writeln!(
+            out,
+            r#"      <origin xyz="{}" rpy="{}"/>"#,
+            triple(&(d * 0.5)),
+            triple(&Vector3::new(roll, pitch, yaw))
+        );
+        let _ = writeln!(
+            out,
+            r#"      <geometry><cylinder radius="{BONE_RADIUS}" length="{}"/></geometry>"#,
+            d.norm()
+        );
+        let _ = writeln!(out, "    </visual>");
+    }
     let _ = writeln!(out, "  </link>");
 }
 

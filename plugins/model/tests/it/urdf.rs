@@ -70,4 +70,7 @@ fn urdf_names_joints_by_q_and_has_inertias() {
     assert_eq!(text.matches("<inertial>").count(), 16);
     assert!(text.contains(r#"name="q20_pelvis_yaw" type="continuous""#));
     assert!(!text.contains("unused_13"));
+    // Stick-figure visuals: femur and tibia sticks at the nominal 0.41 m, none to the floor.
+    assert_eq!(text.matches(r#"length="0.41"/>"#).count(), 4);
+    assert!(!text.contains(r#"length="0.903"#));
 }
