@@ -246,7 +246,14 @@ fn build(spec: ModelSpec) -> Result<Model, ModelError> {
     check_unique("tags.name", tags.iter().map(|t| t.name.as_str()))?;
     let robot_limits = build_limits("limits.robot", &spec.limits.robot)?;
     let human_limits = build_limits("limits.human", &spec.limits.human)?;
-    let total_mass = frames.iter().map(|f| f.body.mass).sum();
+    let total_mass: f64 = frames.iter().map(|f| f.body.mass).sum();
+    if total_mass <= 0.0 {
+        // The centre of mass would be undefined.
+        return Err(ModelError::Invalid {
+            field: "frames.body.mass".into(),
+            reason: "total mass is zero",
+        });
+    }
     Ok(Model {
         name: spec.name,
         frames,

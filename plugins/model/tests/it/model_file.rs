@@ -123,3 +123,49 @@ fn other_mistakes_are_named() {
     );
     assert!(e.to_string().contains("gamma"), "{e}");
 }
+
+/// A two-link planar arm in the same format: the engine is not BIP-specific.
+fn tiny_model(body: &str) -> String {
+    let names: Vec<String> = (1..=25).map(|i| format!("\"q{i}_x\"")).collect();
+    let free = vec!["()"; 25].join(", ");
+    format!(
+        r#"(name: "arm", q_names: [{}],
+            frames: [
+                (name: "upper", antecedent: 0, alpha: 0.0, theta: 0.0, joint: Revolute(q: 1, sign: 1.0){body}),
+                (name: "fore", antecedent: 1, r: (q: [(22, 1.0)]), alpha: 0.0, theta: 0.0, joint: Revolute(q: 2, sign: -1.0)),
+            ],
+            tags: [(name: "hand", description: "tip", frame: 2, local: ((c: 0.5), (), ()))],
+            limits: (robot: [{free}], human: [{free}]))"#,
+        names.join(", ")
+    )
+}
+
+#[test]
+fn a_different_tree_works_and_needs_a_mass() {
+    let e = Model::from_ron_str(&tiny_model("")).unwrap_err();
+    assert!(
+        matches!(&e, ModelError::Invalid { reason, .. } if reason.contains("total mass")),
+        "{e:?}"
+    );
+    let m = Model::from_ron_str(&tiny_model(", body: (mass: 2.0, com: (0.5, 0.0, 0.0))"))
+        .expect("valid");
+    let mut data = m.new_data();
+    let mut q = [0.0; bip_model::NQ];
+    q[0] = 0.3;
+    q[1] = 0.5;
+    q[21] = 1.0;
+    m.forward_kinematics(&mut data, &q);
+    let hand = m.point_position(&data, &q, &m.tag_point(0));
+    // Upper arm of length q22 = 1 at angle q1, forearm 0.5 at q1 − q2.
+    let want = [
+        0.3f64.cos() + 0.5 * (-0.2f64).cos(),
+        0.3f64.sin() + 0.5 * (-0.2f64).sin(),
+    ];
+    assert!(
+        (hand.x - want[0]).abs() < 1e-12
+            && (hand.y - want[1]).abs() < 1e-12
+            && hand.z.abs() < 1e-12
+    );
+    let com = m.center_of_mass(&data);
+    assert!((com.x - 0.5 * 0.3f64.cos()).abs() < 1e-12);
+}
