@@ -15,13 +15,15 @@ const N: usize = 19;
 const OPTIONS: u16 = 0x1809;
 
 fn bx_reply() -> Vec<u8> {
-    let mut d = TrackingData::default();
-    d.tool_markers = (0..N)
-        .map(|i| Marker {
-            pos: Some([i as f32 * 10.5, 1000.0 - i as f32, -250.25]),
-            out_of_volume: false,
-        })
-        .collect();
+    let mut d = TrackingData {
+        tool_markers: (0..N)
+            .map(|i| Marker {
+                pos: Some([i as f32 * 10.5, 1000.0 - i as f32, -250.25]),
+                out_of_volume: false,
+            })
+            .collect(),
+        ..Default::default()
+    };
     let transform = Some(Transform {
         q: [1.0, 0.0, 0.0, 0.0],
         t: [1.0, 2.0, 3.0],
@@ -51,7 +53,7 @@ fn bench_parse(c: &mut Criterion) {
     g.bench_function("decode_and_parse_19_markers", |b| {
         b.iter(|| {
             dec.push(black_box(&reply));
-            if let Some(Decoded::Binary(body)) = dec.next() {
+            if let Some(Decoded::Binary(body)) = dec.next_reply() {
                 data.parse_bx(OPTIONS, body).expect("valid reply");
             }
             black_box(data.tool_markers.len())

@@ -282,14 +282,16 @@ mod tests {
     use crate::ndi::bx::{HANDLE_VALID, HandleData, Marker};
 
     fn data(frame: u32, pts: &[Option<[f32; 3]>]) -> TrackingData {
-        let mut d = TrackingData::default();
-        d.tool_markers = pts
-            .iter()
-            .map(|&pos| Marker {
-                pos,
-                out_of_volume: false,
-            })
-            .collect();
+        let mut d = TrackingData {
+            tool_markers: pts
+                .iter()
+                .map(|&pos| Marker {
+                    pos,
+                    out_of_volume: false,
+                })
+                .collect(),
+            ..Default::default()
+        };
         d.handles.push(HandleData {
             handle: 1,
             status: HANDLE_VALID,

@@ -392,17 +392,19 @@ mod tests {
 
     #[test]
     fn strays_without_0800_omit_out_of_volume_markers() {
-        let mut d = TrackingData::default();
-        d.strays = vec![
-            Marker {
-                pos: Some([1.0; 3]),
-                out_of_volume: true,
-            },
-            Marker {
-                pos: Some([2.0; 3]),
-                out_of_volume: false,
-            },
-        ];
+        let d = TrackingData {
+            strays: vec![
+                Marker {
+                    pos: Some([1.0; 3]),
+                    out_of_volume: true,
+                },
+                Marker {
+                    pos: Some([2.0; 3]),
+                    out_of_volume: false,
+                },
+            ],
+            ..Default::default()
+        };
         let mut body = Vec::new();
         d.encode_bx(OPT_STRAYS, &mut body);
         let mut back = TrackingData::default();

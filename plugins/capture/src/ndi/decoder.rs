@@ -111,7 +111,7 @@ impl Decoder {
     }
 
     /// The next complete reply, or `None` when more bytes are needed.
-    pub fn next(&mut self) -> Option<Decoded<'_>> {
+    pub fn next_reply(&mut self) -> Option<Decoded<'_>> {
         loop {
             match self.step() {
                 Step::NeedMore => return None,
@@ -253,10 +253,13 @@ mod tests {
         d.push(b"OKAYA896\r");
         d.push(&binary(&[1, 2, 3, 0x0D, 0xC4]));
         d.push(b"ERROR046802\r");
-        assert_eq!(d.next(), Some(Decoded::Ascii(AsciiReply::Okay)));
-        assert_eq!(d.next(), Some(Decoded::Binary(&[1, 2, 3, 0x0D, 0xC4])));
-        assert_eq!(d.next(), Some(Decoded::Ascii(AsciiReply::Error(4))));
-        assert_eq!(d.next(), None);
+        assert_eq!(d.next_reply(), Some(Decoded::Ascii(AsciiReply::Okay)));
+        assert_eq!(
+            d.next_reply(),
+            Some(Decoded::Binary(&[1, 2, 3, 0x0D, 0xC4]))
+        );
+        assert_eq!(d.next_reply(), Some(Decoded::Ascii(AsciiReply::Error(4))));
+        assert_eq!(d.next_reply(), None);
         assert_eq!(d.counts, DecoderCounts::default());
     }
 
@@ -265,17 +268,17 @@ mod tests {
         let mut d = Decoder::new(0);
         let b = binary(&[9; 40]);
         d.push(&b[..1]);
-        assert_eq!(d.next(), None);
+        assert_eq!(d.next_reply(), None);
         d.push(&b[1..5]);
-        assert_eq!(d.next(), None);
+        assert_eq!(d.next_reply(), None);
         d.push(&b[5..30]);
-        assert_eq!(d.next(), None);
+        assert_eq!(d.next_reply(), None);
         d.push(&b[30..]);
-        assert_eq!(d.next(), Some(Decoded::Binary(&[9; 40])));
+        assert_eq!(d.next_reply(), Some(Decoded::Binary(&[9; 40])));
         d.push(b"OKA");
-        assert_eq!(d.next(), None);
+        assert_eq!(d.next_reply(), None);
         d.push(b"YA896\r");
-        assert_eq!(d.next(), Some(Decoded::Ascii(AsciiReply::Okay)));
+        assert_eq!(d.next_reply(), Some(Decoded::Ascii(AsciiReply::Okay)));
     }
 
     #[test]
@@ -285,8 +288,8 @@ mod tests {
         d.push(&[0x00, 0xC4, 0xA5, 0x60, 0xEA, 0x12, 0x34, 0x7F]);
         d.push(&binary(&[5, 6, 7]));
         d.push(b"\x01\x02zzOKAYA896\r");
-        assert_eq!(d.next(), Some(Decoded::Binary(&[5, 6, 7])));
-        assert_eq!(d.next(), Some(Decoded::Ascii(AsciiReply::Okay)));
+        assert_eq!(d.next_reply(), Some(Decoded::Binary(&[5, 6, 7])));
+        assert_eq!(d.next_reply(), Some(Decoded::Ascii(AsciiReply::Okay)));
         assert!(d.counts.resyncs >= 2);
         assert_eq!(d.counts.corrupt, 0);
     }
@@ -298,7 +301,7 @@ mod tests {
         bad[10] ^= 0x40;
         d.push(&bad);
         d.push(&binary(&[2; 4]));
-        assert_eq!(d.next(), Some(Decoded::Binary(&[2; 4])));
+        assert_eq!(d.next_reply(), Some(Decoded::Binary(&[2; 4])));
         assert_eq!(d.counts.corrupt, 1);
     }
 
@@ -308,7 +311,7 @@ mod tests {
         let first = binary(&[3; 30]);
         d.push(&first[..20]);
         d.push(&binary(&[4; 30]));
-        assert_eq!(d.next(), Some(Decoded::Binary(&[4; 30])));
+        assert_eq!(d.next_reply(), Some(Decoded::Binary(&[4; 30])));
         assert_eq!(d.counts.corrupt, 1);
     }
 
@@ -318,7 +321,10 @@ mod tests {
         let mut line = Vec::new();
         crate::ndi::reply::push_error_reply(&mut line, 0x0D);
         d.push(&line);
-        assert_eq!(d.next(), Some(Decoded::Ascii(AsciiReply::Error(0x0D))));
+        assert_eq!(
+            d.next_reply(),
+            Some(Decoded::Ascii(AsciiReply::Error(0x0D)))
+        );
         assert_eq!(d.counts, DecoderCounts::default());
     }
 
@@ -328,10 +334,10 @@ mod tests {
         let cap = d.space().len();
         for i in 0..200_000u32 {
             d.push(&[(i % 251) as u8 | 0x80]);
-            while d.next().is_some() {}
+            while d.next_reply().is_some() {}
         }
         assert!(d.pending() <= cap);
         d.push(b"\rOKAYA896\r");
-        assert_eq!(d.next(), Some(Decoded::Ascii(AsciiReply::Okay)));
+        assert_eq!(d.next_reply(), Some(Decoded::Ascii(AsciiReply::Okay)));
     }
 }

@@ -57,6 +57,7 @@ impl Default for Labeller {
 impl Labeller {
     /// Assigns each prediction (a label; `None` = no prediction) at most one stray within
     /// `gate_m`. `assignment[i]` receives the index of the stray given label `i`.
+    #[allow(clippy::needless_range_loop)] // the cost matrix is indexed by (row, column)
     pub fn label(
         &mut self,
         predicted: &[Option<Point3<f64>>],

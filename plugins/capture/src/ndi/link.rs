@@ -72,7 +72,7 @@ impl Link {
     pub fn answer(&mut self, command: &str, timeout: Duration) -> Result<Answer, NdiError> {
         let deadline = Instant::now() + timeout;
         loop {
-            if let Some(d) = self.dec.next() {
+            if let Some(d) = self.dec.next_reply() {
                 return Ok(match d {
                     Decoded::Binary(_) => Answer::Binary,
                     Decoded::Ascii(AsciiReply::Okay) => Answer::Okay,

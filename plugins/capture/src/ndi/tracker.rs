@@ -487,7 +487,7 @@ fn first_frame(
                     after: cfg.command_timeout * 3,
                 });
             }
-            let parsed = match link.dec.next() {
+            let parsed = match link.dec.next_reply() {
                 None => {
                     link.fill()?;
                     continue;
@@ -589,14 +589,14 @@ impl Reader {
     }
 
     fn stop_tracking(&mut self) {
-        if let Some(link) = &mut self.link {
-            if link.send("TSTOP", "").is_ok() {
-                // Drain the replies still in flight until TSTOP's OKAY.
-                let deadline = Instant::now() + self.cfg.command_timeout;
-                while Instant::now() < deadline {
-                    if let Ok(Answer::Okay) = link.answer("TSTOP", self.cfg.command_timeout) {
-                        break;
-                    }
+        if let Some(link) = &mut self.link
+            && link.send("TSTOP", "").is_ok()
+        {
+            // Drain the replies still in flight until TSTOP's OKAY.
+            let deadline = Instant::now() + self.cfg.command_timeout;
+            while Instant::now() < deadline {
+                if let Ok(Answer::Okay) = link.answer("TSTOP", self.cfg.command_timeout) {
+                    break;
                 }
             }
         }
@@ -636,7 +636,9 @@ impl Reader {
                 let link = self.link.as_mut().ok_or(NdiError::Disconnected {
                     reason: "no link".into(),
                 })?;
-                let Some(d) = link.dec.next() else { break };
+                let Some(d) = link.dec.next_reply() else {
+                    break;
+                };
                 let parsed = match d {
                     Decoded::Binary(body) if !self.text_mode => {
                         Some(self.data.parse_bx(opts, body).is_ok())

@@ -81,7 +81,7 @@ impl FromStr for Faults {
 
 /// True on every `period`-th count (1-based); never when `period` is 0.
 pub fn due(period: u32, count: u64) -> bool {
-    period != 0 && count % u64::from(period) == 0
+    period != 0 && count.is_multiple_of(u64::from(period))
 }
 
 #[cfg(test)]

@@ -122,7 +122,7 @@ impl PatternFeed {
             );
             *m = Some(p);
         }
-        if k % 50 == 0 && f.markers.len() > 3 {
+        if k.is_multiple_of(50) && f.markers.len() > 3 {
             f.markers[3] = None;
         }
         f
