@@ -340,4 +340,58 @@ mod tests {
         d.push(b"\rOKAYA896\r");
         assert_eq!(d.next_reply(), Some(Decoded::Ascii(AsciiReply::Okay)));
     }
+
+    mod fuzz {
+        //! Property tests (also the fuzz target: `PROPTEST_CASES=... cargo test ... fuzz`).
+        use super::*;
+        use crate::ndi::bx::TrackingData;
+        use proptest::prelude::*;
+
+        proptest! {
+            /// Arbitrary bytes, split anywhere, then a valid reply: no panic, bounded buffer,
+            /// every decoded body parses or fails cleanly, and the valid reply is still found.
+            #[test]
+            fn garbage_then_a_valid_reply(chunks in prop::collection::vec(prop::collection::vec(any::<u8>(), 0..300), 0..20), options in any::<u16>()) {
+                let mut d = Decoder::new(0);
+                let mut data = TrackingData::default();
+                for c in &chunks {
+                    d.push(c);
+                    while let Some(r) = d.next_reply() {
+                        match r {
+                            Decoded::Binary(body) => { let _ = data.parse_bx(options, body); }
+                            Decoded::Ascii(AsciiReply::Text(t)) => { let _ = data.parse_tx(options, t); }
+                            Decoded::Ascii(_) => {}
+                        }
+                    }
+                    prop_assert!(d.pending() <= MAX_BODY + 8 + 300);
+                }
+                // Whatever came before, a CR-terminated garbage line and two replies resync.
+                d.push(b"\r");
+                let mut ok = Vec::new();
+                push_binary_reply(&mut ok, &[0, 0, 0]);
+                ok.extend_from_slice(b"OKAYA896\r");
+                d.push(&ok);
+                d.push(&ok);
+                let mut found = 0;
+                // Zeros complete any long frame whose random header happened to pass its CRC.
+                for _ in 0..=MAX_BODY / 1024 {
+                    while let Some(r) = d.next_reply() {
+                        found += usize::from(matches!(r, Decoded::Ascii(AsciiReply::Okay)));
+                    }
+                    d.push(&[0; 1024]);
+                }
+                prop_assert!(found >= 1);
+            }
+
+            /// The BX and TX parsers on arbitrary input: an error or data, never a panic.
+            #[test]
+            fn parsers_never_panic(body in prop::collection::vec(any::<u8>(), 0..600), options in any::<u16>()) {
+                let mut data = TrackingData::default();
+                let _ = data.parse_bx(options & crate::ndi::bx::SUPPORTED, &body);
+                let _ = data.parse_tx(options & crate::ndi::tx::SUPPORTED, &body);
+                let _ = crate::ndi::reply::parse_ascii(&body);
+                let _ = crate::ndi::command::parse_command(&body);
+            }
+        }
+    }
 }
