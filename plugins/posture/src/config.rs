@@ -31,8 +31,10 @@ pub struct SolverConfig {
     pub max_iterations: usize,
     /// Converged when the largest marker residual is below this [m] ...
     pub tolerance_m: f64,
-    /// ... or when a Gauss-Newton step is below this (∞-norm, rad or m).
+    /// ... or when a Gauss-Newton step is below this (∞-norm, rad or m) ...
     pub step_tolerance: f64,
+    /// ... or when the next step would lower the cost by less than this fraction of it.
+    pub decrease_tolerance: f64,
     /// Fewer visible markers than this: the frame holds the prediction.
     pub min_markers: usize,
     /// Singular values of J below `rank_tolerance · σ_max` do not count in the rank.
@@ -60,6 +62,7 @@ impl Default for SolverConfig {
             max_iterations: 12,
             tolerance_m: 1e-10,
             step_tolerance: 1e-8,
+            decrease_tolerance: 1e-10,
             min_markers: 3,
             rank_tolerance: 1e-6,
             observability_threshold: 1e-4,
@@ -104,6 +107,7 @@ impl SolverConfig {
         positive("prior_weight", self.prior_weight)?;
         positive("tolerance_m", self.tolerance_m)?;
         positive("step_tolerance", self.step_tolerance)?;
+        positive("decrease_tolerance", self.decrease_tolerance)?;
         positive("rank_tolerance", self.rank_tolerance)?;
         positive("observability_threshold", self.observability_threshold)?;
         positive("null_component_threshold", self.null_component_threshold)?;

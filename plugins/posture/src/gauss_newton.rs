@@ -39,6 +39,8 @@ pub struct Settings<'a> {
     pub max_iterations: usize,
     pub tolerance_m: f64,
     pub step_tolerance: f64,
+    /// Converged when an undamped step would lower the cost by less than this fraction.
+    pub decrease_tolerance: f64,
 }
 
 /// What a solve did.
@@ -96,6 +98,8 @@ pub struct GaussNewton {
     trial: Linearisation,
     qp: BoxQp<NQ>,
     normal: SMatrix<f64, NQ, NQ>,
+    /// Row-major lower triangle of JᵀJ while it is summed.
+    accumulator: [[f64; NQ]; NQ],
     h: SMatrix<f64, NQ, NQ>,
     g: SVector<f64, NQ>,
     lo: SVector<f64, NQ>,
@@ -114,6 +118,7 @@ impl GaussNewton {
             trial: Linearisation::new(model, n_points),
             qp: BoxQp::new(),
             normal: SMatrix::zeros(),
+            accumulator: [[0.0; NQ]; NQ],
             h: SMatrix::zeros(),
             g: SVector::zeros(),
             lo: SVector::zeros(),
@@ -174,6 +179,15 @@ impl GaussNewton {
                 .solve(&self.h, &self.g, &self.lo, &self.hi, &mut step)
                 .is_ok();
             let step_norm = step.amax();
+            // Undamped model decrease of this step: tiny relative to the cost means the
+            // minimum is reached (the noisy case, where the residual never vanishes).
+            if solved && mu == 0.0 {
+                let decrease = -(self.g.dot(&step) + 0.5 * step.dot(&(self.h * step)));
+                if decrease <= settings.decrease_tolerance * self.current.cost {
+                    converged = true;
+                    break;
+                }
+            }
             let mut trial_q = *q;
             for i in 0..NQ {
                 trial_q[i] += step[i];
@@ -234,8 +248,12 @@ impl GaussNewton {
 
     /// JᵀJ over the visible rows and free columns, exploiting the zeros of J.
     fn build_normal(&mut self, obs: &Observations, free: &[bool; NQ]) {
-        self.normal.fill(0.0);
+        let acc = &mut self.accumulator;
+        for row in acc.iter_mut() {
+            row.fill(0.0);
+        }
         let mut nz = [0usize; NQ];
+        let mut vals = [0.0; NQ];
         for i in 0..obs.points.len() {
             if !obs.visible[i] {
                 continue;
@@ -245,21 +263,24 @@ impl GaussNewton {
                 for c in 0..NQ {
                     if free[c] && row[c] != 0.0 {
                         nz[n] = c;
+                        vals[n] = row[c];
                         n += 1;
                     }
                 }
                 for a in 0..n {
-                    let ca = nz[a];
-                    let va = row[ca];
-                    for &cb in &nz[..=a] {
-                        self.normal[(ca, cb)] += va * row[cb];
+                    let target = &mut acc[nz[a]];
+                    let va = vals[a];
+                    for b in 0..=a {
+                        target[nz[b]] += va * vals[b];
                     }
                 }
             }
         }
         for i in 0..NQ {
-            for j in 0..i {
-                self.normal[(j, i)] = self.normal[(i, j)];
+            for j in 0..=i {
+                let v = acc[i][j];
+                self.normal[(i, j)] = v;
+                self.normal[(j, i)] = v;
             }
         }
     }

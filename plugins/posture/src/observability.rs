@@ -4,10 +4,15 @@
 //! Works on the normal matrix JᵀJ (25 × 25, σ(J)² are its eigenvalues). Unknowns that are not
 //! estimated (calibrated body dimensions) are split off by replacing their rows and columns with
 //! a large multiple of the identity, so the remaining spectrum is exactly that of the estimated
-//! block. The eigenvalues are computed every frame; the eigenvectors only when some direction is
-//! unobserved. Allocation-free (fixed-size nalgebra matrices).
+//! block. The usual frame takes a fast path: block inverse iteration on the three smallest
+//! eigenpairs through a Cholesky factor, warm-started from the previous frame's vectors (two
+//! iterations, Rayleigh-Ritz, residual check). The full symmetric eigendecomposition runs on
+//! the first frame, after [`Observability::invalidate`] (a new occlusion pattern), when the fast
+//! path does not converge, and whenever some direction is unobserved (to span all of them).
+//! The rank counts singular values above `rank_tolerance · √trace(JᵀJ)` (√trace is within a
+//! factor √n of σ_max). Allocation-free (fixed-size nalgebra matrices).
 
-use nalgebra::{SMatrix, SymmetricEigen};
+use nalgebra::{Matrix3, SMatrix, SymmetricEigen};
 
 use bip_model::NQ;
 
@@ -34,7 +39,14 @@ pub struct Analysis {
 pub struct Observability {
     scratch: SMatrix<f64, NQ, NQ>,
     projector: SMatrix<f64, NQ, NQ>,
+    /// Eigenvectors of the smallest eigenvalues at the last analysis (warm start).
+    basis: SMatrix<f64, NQ, N_SINGULAR>,
+    basis_valid: bool,
 }
+
+/// Block inverse iterations of the fast path at most, and the relative residual it accepts.
+const FAST_ITERATIONS: usize = 4;
+const FAST_RESIDUAL: f64 = 1e-4;
 
 impl Default for Observability {
     fn default() -> Self {
@@ -47,7 +59,14 @@ impl Observability {
         Observability {
             scratch: SMatrix::zeros(),
             projector: SMatrix::zeros(),
+            basis: SMatrix::zeros(),
+            basis_valid: false,
         }
+    }
+
+    /// Forgets the warm start: the next analysis takes the full path.
+    pub fn invalidate(&mut self) {
+        self.basis_valid = false;
     }
 
     /// Orthogonal projector (Σ v vᵀ) onto the unobserved directions of the last analysis;
@@ -92,29 +111,83 @@ impl Observability {
                 self.scratch[(j, i)] = self.scratch[(i, j)];
             }
         }
-        let mut eig: [f64; NQ] = self.scratch.symmetric_eigenvalues().into();
-        eig.sort_unstable_by(f64::total_cmp);
-        let sigma = |k: usize| eig[k].max(0.0).sqrt();
-        let sigma_max = sigma(unknowns - 1);
-        let rank_floor = cfg.rank_tolerance * sigma_max;
+        let rank_floor = cfg.rank_tolerance * trace.max(0.0).sqrt();
         let null_floor = cfg.observability_threshold.max(rank_floor);
+        if let Some(smallest) = self.fast_smallest(trace) {
+            if smallest[0] >= null_floor * null_floor {
+                for k in 0..N_SINGULAR {
+                    out.smallest_singular[k] = smallest[k].max(0.0).sqrt();
+                }
+                out.rank = unknowns as u32;
+                return out;
+            }
+        }
+        self.full(free, unknowns, rank_floor, null_floor, cfg, &mut out);
+        out
+    }
+
+    /// The three smallest eigenvalues by block inverse iteration from the previous basis, or
+    /// `None` (no basis, not positive definite, or not converged).
+    fn fast_smallest(&mut self, trace: f64) -> Option<[f64; N_SINGULAR]> {
+        if !self.basis_valid {
+            return None;
+        }
+        let chol = self.scratch.cholesky()?;
+        let mut v = self.basis;
+        for _ in 0..FAST_ITERATIONS {
+            let w = chol.solve(&v);
+            v = orthonormal(w)?;
+            let t: Matrix3<f64> = v.transpose() * self.scratch * v;
+            let ritz = SymmetricEigen::try_new(t, f64::EPSILON, 1000)?;
+            let mut order = [0, 1, 2];
+            order.sort_unstable_by(|&a, &b| ritz.eigenvalues[a].total_cmp(&ritz.eigenvalues[b]));
+            let y = Matrix3::from_fn(|r, c| ritz.eigenvectors[(r, order[c])]);
+            v *= y;
+            let lambda = order.map(|k| ritz.eigenvalues[k]);
+            let residual = self.scratch * v - v * Matrix3::from_diagonal(&lambda.into());
+            let converged = (0..N_SINGULAR).all(|k| {
+                residual.column(k).norm() <= FAST_RESIDUAL * lambda[k].abs() + 1e-13 * trace
+            });
+            if converged {
+                self.basis = v;
+                return Some(lambda);
+            }
+        }
+        None
+    }
+
+    /// Full eigendecomposition: spectrum, unobserved directions, and a new warm-start basis.
+    fn full(
+        &mut self,
+        free: &[bool; NQ],
+        unknowns: usize,
+        rank_floor: f64,
+        null_floor: f64,
+        cfg: &SolverConfig,
+        out: &mut Analysis,
+    ) {
+        self.basis_valid = false;
+        let Some(decomposition) = SymmetricEigen::try_new(self.scratch, f64::EPSILON, 10_000)
+        else {
+            return;
+        };
+        let mut order: [usize; NQ] = std::array::from_fn(|k| k);
+        order.sort_unstable_by(|&a, &b| {
+            decomposition.eigenvalues[a].total_cmp(&decomposition.eigenvalues[b])
+        });
+        let sigma = |k: usize| decomposition.eigenvalues[order[k]].max(0.0).sqrt();
         for (k, s) in out.smallest_singular.iter_mut().enumerate().take(unknowns) {
             *s = sigma(k);
         }
         out.rank = (0..unknowns).filter(|&k| sigma(k) > rank_floor).count() as u32;
         out.null_directions = (0..unknowns).filter(|&k| sigma(k) < null_floor).count() as u32;
-        if out.null_directions == 0 {
-            return out;
+        for k in 0..N_SINGULAR {
+            self.basis
+                .set_column(k, &decomposition.eigenvectors.column(order[k]));
         }
-        let Some(decomposition) = SymmetricEigen::try_new(self.scratch, f64::EPSILON, 10_000)
-        else {
-            return out;
-        };
-        for k in 0..NQ {
-            if decomposition.eigenvalues[k].max(0.0).sqrt() >= null_floor {
-                continue;
-            }
-            let v = decomposition.eigenvectors.column(k);
+        self.basis_valid = unknowns >= N_SINGULAR;
+        for k in 0..out.null_directions as usize {
+            let v = decomposition.eigenvectors.column(order[k]);
             self.projector += v * v.transpose();
             for i in 0..NQ {
                 if free[i] && v[i].abs() >= cfg.null_component_threshold {
@@ -122,8 +195,25 @@ impl Observability {
                 }
             }
         }
-        out
     }
+}
+
+/// Orthonormal columns spanning those of `w` (modified Gram-Schmidt), or `None` if degenerate.
+fn orthonormal(mut w: SMatrix<f64, NQ, N_SINGULAR>) -> Option<SMatrix<f64, NQ, N_SINGULAR>> {
+    for k in 0..N_SINGULAR {
+        for j in 0..k {
+            let d = w.column(j).dot(&w.column(k));
+            let cj = w.column(j).into_owned();
+            let mut ck = w.column_mut(k);
+            ck -= cj * d;
+        }
+        let n = w.column(k).norm();
+        if !(n > 1e-300) {
+            return None;
+        }
+        w.column_mut(k).unscale_mut(n);
+    }
+    Some(w)
 }
 
 #[cfg(test)]

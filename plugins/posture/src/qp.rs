@@ -57,8 +57,10 @@ pub struct BoxQp<const N: usize> {
     /// Free variables, in order; `free[..nfree]` is valid.
     free: [usize; N],
     nfree: usize,
-    /// Lower Cholesky factor of H restricted to the free variables (compact indices).
-    chol: SMatrix<f64, N, N>,
+    /// H restricted to the free variables (compact indices, row-major).
+    block: [[f64; N]; N],
+    /// Lower Cholesky factor of `block` (row-major).
+    chol: [[f64; N]; N],
     /// Compact free positions whose pivot vanished (column dependent on earlier ones).
     dependent: [bool; N],
     step: SVector<f64, N>,
@@ -79,7 +81,8 @@ impl<const N: usize> BoxQp<N> {
             state: [State::Free; N],
             free: [0; N],
             nfree: 0,
-            chol: SMatrix::zeros(),
+            block: [[0.0; N]; N],
+            chol: [[0.0; N]; N],
             dependent: [false; N],
             step: SVector::zeros(),
             rhs: SVector::zeros(),
@@ -89,8 +92,8 @@ impl<const N: usize> BoxQp<N> {
     }
 
     /// Solves the problem from the starting point `x` (projected onto the box first) and leaves
-    /// the optimum in `x`. `h` must be symmetric positive semidefinite (only its lower triangle
-    /// is read). On error `x` holds the last feasible iterate.
+    /// the optimum in `x`. `h` must be symmetric (both triangles filled) positive
+    /// semidefinite. On error `x` holds the last feasible iterate.
     pub fn solve(
         &mut self,
         h: &SMatrix<f64, N, N>,
@@ -177,13 +180,8 @@ impl<const N: usize> BoxQp<N> {
     }
 
     fn gradient(&mut self, h: &SMatrix<f64, N, N>, g: &SVector<f64, N>, x: &SVector<f64, N>) {
-        for i in 0..N {
-            let mut s = g[i];
-            for j in 0..N {
-                s += sym(h, i, j) * x[j];
-            }
-            self.grad[i] = s;
-        }
+        h.mul_to(x, &mut self.grad);
+        self.grad += g;
     }
 
     /// Cholesky factor of the free block, skipping dependent columns.
@@ -197,32 +195,32 @@ impl<const N: usize> BoxQp<N> {
                 diag_max = diag_max.max(h[(i, i)].abs());
             }
         }
+        let m = self.nfree;
+        let hs = h.as_slice();
+        for a in 0..m {
+            let column = &hs[self.free[a] * N..(self.free[a] + 1) * N];
+            for b in 0..=a {
+                self.block[a][b] = column[self.free[b]];
+            }
+        }
         let tol = PIVOT_TOL * diag_max.max(f64::MIN_POSITIVE);
-        for a in 0..self.nfree {
-            let ia = self.free[a];
+        for a in 0..m {
+            let (done, rest) = self.chol.split_at_mut(a);
+            let row = &mut rest[0];
             for b in 0..a {
-                if self.dependent[b] {
-                    self.chol[(a, b)] = 0.0;
-                    continue;
-                }
-                let mut s = sym(h, ia, self.free[b]);
-                for c in 0..b {
-                    s -= self.chol[(a, c)] * self.chol[(b, c)];
-                }
-                self.chol[(a, b)] = s / self.chol[(b, b)];
+                row[b] = if self.dependent[b] {
+                    0.0
+                } else {
+                    (self.block[a][b] - dot(&row[..b], &done[b][..b])) / done[b][b]
+                };
             }
-            let mut pivot = h[(ia, ia)];
-            for c in 0..a {
-                pivot -= self.chol[(a, c)] * self.chol[(a, c)];
-            }
+            let pivot = self.block[a][a] - dot(&row[..a], &row[..a]);
             if pivot > tol {
                 self.dependent[a] = false;
-                self.chol[(a, a)] = pivot.sqrt();
+                row[a] = pivot.sqrt();
             } else {
                 self.dependent[a] = true;
-                for c in 0..=a {
-                    self.chol[(a, c)] = 0.0;
-                }
+                row[..=a].fill(0.0);
             }
         }
     }
@@ -230,26 +228,23 @@ impl<const N: usize> BoxQp<N> {
     /// Solves (L Lᵀ) z = rhs in place on the independent compact positions; zero elsewhere.
     fn solve_factored(&mut self) {
         let n = self.nfree;
+        let z = self.rhs.as_mut_slice();
         for a in 0..n {
-            if self.dependent[a] {
-                self.rhs[a] = 0.0;
-                continue;
-            }
-            let mut s = self.rhs[a];
-            for c in 0..a {
-                s -= self.chol[(a, c)] * self.rhs[c];
-            }
-            self.rhs[a] = s / self.chol[(a, a)];
+            z[a] = if self.dependent[a] {
+                0.0
+            } else {
+                (z[a] - dot(&self.chol[a][..a], &z[..a])) / self.chol[a][a]
+            };
         }
         for a in (0..n).rev() {
             if self.dependent[a] {
                 continue;
             }
-            let mut s = self.rhs[a];
+            let mut s = z[a];
             for c in a + 1..n {
-                s -= self.chol[(c, a)] * self.rhs[c];
+                s -= self.chol[c][a] * z[c];
             }
-            self.rhs[a] = s / self.chol[(a, a)];
+            z[a] = s / self.chol[a][a];
         }
     }
 
@@ -271,7 +266,7 @@ impl<const N: usize> BoxQp<N> {
     fn null_direction(&mut self, h: &SMatrix<f64, N, N>, a: usize) {
         let k = self.free[a];
         for b in 0..self.nfree {
-            self.rhs[b] = sym(h, self.free[b], k);
+            self.rhs[b] = h[(self.free[b], k)];
         }
         self.solve_factored();
         let sign = -self.grad[k].signum();
@@ -327,10 +322,9 @@ impl<const N: usize> BoxQp<N> {
     }
 }
 
-/// Element (i, j) of the symmetric matrix whose lower triangle is stored in `h`.
 #[inline]
-fn sym<const N: usize>(h: &SMatrix<f64, N, N>, i: usize, j: usize) -> f64 {
-    if i >= j { h[(i, j)] } else { h[(j, i)] }
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// Validates the data and returns the scale used by the relative tolerances.
@@ -355,7 +349,7 @@ fn check_inputs<const N: usize>(
                 index: i,
             });
         }
-        for j in 0..=i {
+        for j in 0..N {
             if !h[(i, j)].is_finite() {
                 return Err(QpError::NonFinite {
                     what: "Hessian",

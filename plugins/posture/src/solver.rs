@@ -230,6 +230,7 @@ impl Solver {
         // A new occlusion pattern (or a cold start) can change what is observed: analyse at the
         // prediction before solving so the prior is there from the first iteration.
         if cold || self.visible != self.last_visible {
+            self.observability.invalidate();
             let obs = Observations {
                 points: &self.points,
                 positions: &self.positions,
@@ -365,6 +366,7 @@ impl Solver {
             max_iterations: self.cfg.max_iterations,
             tolerance_m: self.cfg.tolerance_m,
             step_tolerance: self.cfg.step_tolerance,
+            decrease_tolerance: self.cfg.decrease_tolerance,
         };
         let prior = (self.prior_directions > 0).then_some(&prior);
         let outcome = self.gn.solve(&self.model, &obs, prior, &settings, q);
