@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuatern
 
 use crate::affine::Affine;
 use crate::body_point::BodyPoint;
-use crate::model::Model;
+use crate::model::{Frame, Model};
 use crate::{NQ, Q};
 
 /// Per-user workspace of a [`Model`]: the world pose of every frame after
@@ -42,6 +42,69 @@ impl Data {
     /// World position of the origin of frame `j`.
     pub fn frame_origin(&self, j: usize) -> Vector3<f64> {
         self.pose[j].translation.vector
+    }
+}
+
+/// Which table entry of a frame a Jacobian term differentiates.
+#[derive(Clone, Copy, Debug)]
+enum Partial {
+    /// θ of `frame`: `z_frame × (P − o_frame)`.
+    Theta,
+    /// λ of `frame`: `z_frame`.
+    Lambda,
+    /// r of a child of `frame`: `x_frame` (the antecedent's x axis).
+    R,
+}
+
+/// `coef · ∂P/∂(entry)` goes into column `q`.
+#[derive(Clone, Copy, Debug)]
+struct ChainTerm {
+    frame: usize,
+    partial: Partial,
+    q: usize,
+    coef: f64,
+}
+
+/// For every frame, the flattened Jacobian terms of the frame and all its ancestors, built
+/// once with the model so the per-point loop neither walks parents nor tests for constants.
+#[derive(Clone, Debug)]
+pub(crate) struct Chains {
+    terms: Vec<ChainTerm>,
+    ranges: Vec<std::ops::Range<usize>>,
+}
+
+impl Chains {
+    /// Needs antecedents that come before their children (checked by the model file).
+    pub(crate) fn new(frames: &[Frame]) -> Self {
+        let mut terms = Vec::new();
+        let mut ranges = Vec::with_capacity(frames.len());
+        for f in 0..frames.len() {
+            let start = terms.len();
+            let mut j = f;
+            while j != 0 {
+                let fr = &frames[j];
+                let entries = [
+                    (&fr.theta, Partial::Theta, j),
+                    (&fr.lambda, Partial::Lambda, j),
+                    (&fr.r, Partial::R, fr.parent),
+                ];
+                for (a, partial, frame) in entries {
+                    terms.extend(a.terms().iter().map(|&(q, coef)| ChainTerm {
+                        frame,
+                        partial,
+                        q,
+                        coef,
+                    }));
+                }
+                j = fr.parent;
+            }
+            ranges.push(start..terms.len());
+        }
+        Self { terms, ranges }
+    }
+
+    fn of(&self, frame: usize) -> &[ChainTerm] {
+        &self.terms[self.ranges[frame].clone()]
     }
 }
 
@@ -116,24 +179,17 @@ impl Model {
             for (c, a) in pt.local().iter().enumerate() {
                 spread(rows, a, &rf.column(c).into_owned());
             }
-            let mut j = pt.frame;
-            while j != 0 {
-                let f = &self.frames[j];
-                let z = data.rot[j].column(2).into_owned();
-                if !f.theta.is_constant() {
-                    spread(
-                        rows,
-                        &f.theta,
-                        &z.cross(&(p.coords - data.pose[j].translation.vector)),
-                    );
+            for t in self.chains.of(pt.frame) {
+                let d = match t.partial {
+                    Partial::Theta => data.rot[t.frame]
+                        .column(2)
+                        .cross(&(p.coords - data.pose[t.frame].translation.vector)),
+                    Partial::Lambda => data.rot[t.frame].column(2).into_owned(),
+                    Partial::R => data.rot[t.frame].column(0).into_owned(),
+                };
+                for c in 0..3 {
+                    rows[c][t.q] += t.coef * d[c];
                 }
-                if !f.lambda.is_constant() {
-                    spread(rows, &f.lambda, &z);
-                }
-                if !f.r.is_constant() {
-                    spread(rows, &f.r, &data.rot[f.parent].column(0).into_owned());
-                }
-                j = f.parent;
             }
         }
     }

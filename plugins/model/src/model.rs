@@ -6,6 +6,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::affine::Affine;
 use crate::body_point::BodyPoint;
+use crate::kinematics::Chains;
 use crate::limits::{Bounds, LimitSet};
 use crate::model_file::{self, ModelError};
 use crate::{Data, NQ};
@@ -124,6 +125,8 @@ pub struct Model {
     pub(crate) robot_limits: [Bounds; NQ],
     pub(crate) human_limits: [Bounds; NQ],
     pub(crate) total_mass: f64,
+    /// Per frame, the q-dependent table entries of the frame and its ancestors (Jacobian terms).
+    pub(crate) chains: Chains,
 }
 
 impl Model {

@@ -9,6 +9,7 @@ use serde::Deserialize;
 use crate::NQ;
 use crate::affine::{Affine, AffineError, MAX_TERMS};
 use crate::body_point::BodyPoint;
+use crate::kinematics::Chains;
 use crate::limits::Bounds;
 use crate::model::{Body, Frame, Joint, Model, Tag};
 
@@ -256,12 +257,13 @@ fn build(spec: ModelSpec) -> Result<Model, ModelError> {
     }
     Ok(Model {
         name: spec.name,
-        frames,
         tags,
         q_names: spec.q_names,
         robot_limits,
         human_limits,
         total_mass,
+        chains: Chains::new(&frames),
+        frames,
     })
 }
 
