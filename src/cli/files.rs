@@ -5,7 +5,7 @@
 use super::CliResult;
 use bip_capture::files::{self, Axis, LengthUnit, ReadOptions, Recording, WriteOptions};
 use bip_capture::recorder::{self, RecordingSummary};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// How to read coordinates a file does not describe (or to override what it says).
 #[derive(clap::Args, Clone, Default)]
@@ -45,7 +45,7 @@ pub struct RecoverArgs {
 
 #[derive(clap::Args)]
 pub struct InspectArgs {
-    /// A C3D, TRC or CSV file, or a recorder journal.
+    /// A C3D, TRC or CSV file, or a recorder journal (.journal, .bipj).
     pub file: PathBuf,
     /// Print the description as one JSON object.
     #[arg(long)]
@@ -98,14 +98,6 @@ fn print_summary(s: &RecordingSummary) {
     );
 }
 
-/// A recording from a file, or from a journal when the extension is not a recording format.
-fn open(path: &Path, opts: &ReadOptions) -> Result<Recording, Box<dyn std::error::Error>> {
-    if files::Format::from_path(path).is_some() {
-        return Ok(files::read(path, opts)?);
-    }
-    Ok(recorder::read_journal(path)?.0)
-}
-
 #[derive(serde::Serialize)]
 struct LabelReport<'a> {
     label: &'a str,
@@ -145,7 +137,7 @@ struct InspectReport<'a> {
 }
 
 pub fn inspect(a: InspectArgs) -> CliResult {
-    let rec = open(&a.file, &a.read.options())?;
+    let rec = files::read(&a.file, &a.read.options())?;
     let missing = rec.missing_per_label();
     let src = &rec.source;
     let report = InspectReport {

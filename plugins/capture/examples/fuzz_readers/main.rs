@@ -1,10 +1,10 @@
-//! Fuzzer for the C3D and TRC readers (stable Rust, no cargo-fuzz): mutates the real sample
+//! Fuzzer for the C3D, TRC and journal readers (stable Rust, no cargo-fuzz): mutates the real sample
 //! files for a time budget and checks that every read returns (Ok or Err) without a panic,
 //! without a hang (a read over 2 s is a finding) and without allocating more than a bound
 //! proportional to the input (never trusting a count from a header).
 //!
 //! `cargo run -p bip_capture --no-default-features --example fuzz_readers -- c3d 600 [SEED]`
-//! (target `c3d` or `trc`, seconds). Findings are saved to `fuzz-findings/`; replay one with
+//! (target `c3d`, `trc` or `journal`, seconds). Findings are saved to `fuzz-findings/`; replay one with
 //! `... --example fuzz_readers -- c3d --replay FILE`. See docs/fuzzing.md.
 
 // A counting allocator needs `unsafe impl GlobalAlloc`; it only forwards to the system allocator.
@@ -64,13 +64,44 @@ fn samples(dir: &Path, format: Format, out: &mut Vec<PathBuf>) {
     }
 }
 
+/// Journals written by the recorder (there are none in the shared data): 3 sizes, gaps, misses.
+fn journals() -> Vec<Vec<u8>> {
+    use bip_capture::MarkerFrame;
+    use bip_capture::recorder::Recorder;
+    let dir = tempfile::tempdir().expect("temp dir");
+    [(3usize, 20u64), (19, 200), (40, 50)]
+        .iter()
+        .map(|&(n, frames)| {
+            let labels: std::sync::Arc<[String]> =
+                (0..n).map(|i| format!("M{i}")).collect::<Vec<_>>().into();
+            let path = dir.path().join(format!("{n}.journal"));
+            let mut rec = Recorder::create(&path, labels.clone(), 600.0).expect("journal");
+            for i in (0..frames).filter(|i| i % 17 != 5) {
+                let mut f = MarkerFrame::empty(labels.clone(), i as f64 / 600.0, i);
+                for (m, slot) in f
+                    .markers
+                    .iter_mut()
+                    .enumerate()
+                    .filter(|(m, _)| !(*m as u64 + i).is_multiple_of(4))
+                {
+                    *slot = Some(nalgebra::Point3::new(i as f64, m as f64, 1.0));
+                }
+                rec.push(&f).expect("push");
+            }
+            drop(rec);
+            std::fs::read(&path).expect("read journal")
+        })
+        .collect()
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let format = match args.get(1).map(String::as_str) {
         Some("c3d") => Format::C3d,
         Some("trc") => Format::Trc,
+        Some("journal") => Format::Journal,
         _ => {
-            eprintln!("usage: fuzz_readers c3d|trc SECONDS [SEED]");
+            eprintln!("usage: fuzz_readers c3d|trc|journal SECONDS [SEED]");
             std::process::exit(2);
         }
     };
@@ -93,10 +124,13 @@ fn main() {
     let mut corpus_paths = Vec::new();
     samples(&data, format, &mut corpus_paths);
     corpus_paths.sort();
-    let corpus: Vec<Vec<u8>> = corpus_paths
+    let mut corpus: Vec<Vec<u8>> = corpus_paths
         .iter()
         .filter_map(|p| std::fs::read(p).ok())
         .collect();
+    if format == Format::Journal {
+        corpus = journals();
+    }
     if corpus.is_empty() {
         eprintln!("no {format:?} samples under {}", data.display());
         std::process::exit(2);

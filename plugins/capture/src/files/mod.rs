@@ -33,6 +33,13 @@ pub enum FileError {
     Trc { path: String, source: trc::TrcError },
     #[error("{path}: {source}")]
     Csv { path: String, source: csv::CsvError },
+    #[error("{path}: {source}")]
+    Journal {
+        path: String,
+        source: Box<crate::recorder::RecorderError>,
+    },
+    #[error("{path}: journals are written by the recorder only (write .c3d, .trc or .csv)")]
+    ReadOnlyFormat { path: String },
     #[error("recording is inconsistent: {reason}")]
     Inconsistent { reason: String },
 }
@@ -43,7 +50,8 @@ pub enum Format {
     C3d,
     Trc,
     Csv,
-    /// The recorder's journal (see [`crate::recorder`]).
+    /// The recorder's journal (see [`crate::recorder`]; extension `.journal` or `.bipj`): read
+    /// only, the recorder writes it.
     Journal,
 }
 
@@ -55,6 +63,7 @@ impl Format {
             "c3d" => Some(Format::C3d),
             "trc" => Some(Format::Trc),
             "csv" => Some(Format::Csv),
+            "journal" | "bipj" => Some(Format::Journal),
             _ => None,
         }
     }
@@ -317,7 +326,10 @@ pub fn read_bytes(
     match format {
         Format::C3d => c3d::read(bytes, opts).map_err(FormatError::C3d),
         Format::Trc => trc::read(bytes, opts).map_err(FormatError::Trc),
-        Format::Csv | Format::Journal => csv::read(bytes, opts).map_err(FormatError::Csv),
+        Format::Csv => csv::read(bytes, opts).map_err(FormatError::Csv),
+        Format::Journal => crate::recorder::read_journal_bytes(bytes)
+            .map(|(rec, _)| rec)
+            .map_err(|e| FormatError::Journal(Box::new(e))),
     }
 }
 
@@ -330,6 +342,8 @@ pub enum FormatError {
     Trc(trc::TrcError),
     #[error(transparent)]
     Csv(csv::CsvError),
+    #[error(transparent)]
+    Journal(Box<crate::recorder::RecorderError>),
 }
 
 impl FormatError {
@@ -339,6 +353,7 @@ impl FormatError {
             FormatError::C3d(source) => FileError::C3d { path, source },
             FormatError::Trc(source) => FileError::Trc { path, source },
             FormatError::Csv(source) => FileError::Csv { path, source },
+            FormatError::Journal(source) => FileError::Journal { path, source },
         }
     }
 }
@@ -362,7 +377,12 @@ pub fn write_with(path: &Path, rec: &Recording, opts: &WriteOptions) -> Result<(
                 .unwrap_or_default();
             Ok(trc::write(rec, opts, &name))
         }
-        Format::Csv | Format::Journal => Ok(csv::write(rec)),
+        Format::Csv => Ok(csv::write(rec)),
+        Format::Journal => {
+            return Err(FileError::ReadOnlyFormat {
+                path: path.display().to_string(),
+            });
+        }
     }
     .map_err(|e| e.at(path))?;
     let mut tmp = path.as_os_str().to_owned();

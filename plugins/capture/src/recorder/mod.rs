@@ -15,7 +15,7 @@ pub use journal::Tail;
 use crate::MarkerFrame;
 use crate::files::{self, Format, Recording, WriteOptions};
 use std::fs::File;
-use std::io::{BufReader, Write};
+use std::io::{BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -227,19 +227,40 @@ pub fn read_journal(journal: &Path) -> Result<(Recording, RecordingSummary), Rec
     };
     let file = File::open(journal).map_err(read_err)?;
     let total = file.metadata().map_err(read_err)?.len();
-    let mut r = BufReader::new(file);
-    let mut magic = [0u8; 8];
-    std::io::Read::read_exact(&mut r, &mut magic).map_err(|_| RecorderError::NotJournal {
+    parse_journal(BufReader::new(file), total, &path)
+}
+
+/// [`read_journal`] of a journal held in memory.
+pub fn read_journal_bytes(bytes: &[u8]) -> Result<(Recording, RecordingSummary), RecorderError> {
+    parse_journal(bytes, bytes.len() as u64, "<memory>")
+}
+
+/// Reads a journal of `total` bytes from `r`; `path` names it in errors.
+fn parse_journal(
+    mut r: impl Read,
+    total: u64,
+    path: &str,
+) -> Result<(Recording, RecordingSummary), RecorderError> {
+    let path = path.to_string();
+    let read_err = |source| RecorderError::Read {
         path: path.clone(),
-        reason: "too short".into(),
-    })?;
+        source,
+    };
+    let mut magic = [0u8; 8];
+    r.read_exact(&mut magic)
+        .map_err(|_| RecorderError::NotJournal {
+            path: path.clone(),
+            reason: "too short".into(),
+        })?;
     if &magic != journal::MAGIC {
         return Err(RecorderError::NotJournal {
             path,
             reason: "bad magic".into(),
         });
     }
-    let header = match journal::next_record(&mut r, 1 << 24).map_err(read_err)? {
+    // No record is longer than the file: a corrupt length never becomes a large allocation.
+    let file_cap = usize::try_from(total).unwrap_or(usize::MAX);
+    let header = match journal::next_record(&mut r, file_cap).map_err(read_err)? {
         journal::Next::Record(p) => journal::parse_header(&p),
         journal::Next::End(_) => None,
     };
@@ -249,7 +270,7 @@ pub fn read_journal(journal: &Path) -> Result<(Recording, RecordingSummary), Rec
             reason: "bad header record".into(),
         });
     };
-    let max = journal::max_frame_payload(labels.len());
+    let max = journal::max_frame_payload(labels.len()).min(file_cap);
     let mut good_bytes = 8 + 8 + journal::header_payload(&labels, rate_hz).len() as u64;
     let mut frames: Vec<MarkerFrame> = Vec::new();
     let mut gap_frames = 0u64;

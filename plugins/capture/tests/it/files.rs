@@ -810,6 +810,16 @@ fn recorder_survives_kill_9_and_recovers_every_pushed_frame() {
     );
     let n = check_recovered(&c3d, pushed);
     assert_eq!(summary.frames, n);
+    // `files::read` (so `bipmirror inspect`) reads the journal itself too.
+    let direct = files::read(&journal, &ReadOptions::default()).unwrap();
+    assert_eq!(
+        (direct.frames.len() as u64, direct.source.format),
+        (n, Format::Journal)
+    );
+    assert!(matches!(
+        files::write(&journal, &direct),
+        Err(files::FileError::ReadOnlyFormat { .. })
+    ));
     println!(
         "pushed ≥ {pushed} before SIGKILL, recovered {n} ({:?} tail)",
         summary.tail
