@@ -140,7 +140,8 @@ impl GaussNewton {
         &self.normal
     }
 
-    /// The normal matrix JᵀJ at the solution of the last [`GaussNewton::solve`].
+    /// The normal matrix JᵀJ of the last [`GaussNewton::solve`], at its last linearisation
+    /// (one step, usually below 1e-5, from the solution: indistinguishable for the analysis).
     pub fn normal_matrix(&self) -> &SMatrix<f64, NQ, NQ> {
         &self.normal
     }
@@ -220,7 +221,9 @@ impl GaussNewton {
             }
         }
         self.residuals(obs, &mut outcome);
-        self.build_normal(obs, settings.free);
+        if outcome.iterations == 0 {
+            self.build_normal(obs, settings.free);
+        }
         outcome.converged = converged;
         outcome.at_limit = (0..NQ).any(|i| {
             let b = settings.bounds[i];

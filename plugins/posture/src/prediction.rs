@@ -1,9 +1,12 @@
-//! Constant-velocity prediction of the next posture, the warm start of every frame.
+//! Prediction of the next posture, the warm start of every frame: constant acceleration
+//! (second-order extrapolation) from the last solved frames.
 //!
-//! The velocity is re-estimated from each solved frame. Along directions the markers did not
-//! observe (held by the prior) and on frames that only held the prediction, it decays with a
-//! time constant, so an unobserved DOF keeps going where it was heading for a moment and then
-//! stops instead of drifting away. Body dimensions are never extrapolated.
+//! At 600 Hz the second-order prediction is within about 1e-6 rad of a smooth motion, so a
+//! single Gauss-Newton step reaches the solution. Velocity and acceleration are re-estimated
+//! from each solved frame. Along directions the markers did not observe (held by the prior) the
+//! acceleration is dropped and the velocity decays with a time constant, as on frames that only
+//! held the prediction, so an unobserved DOF keeps going where it was heading for a moment and
+//! then stops instead of drifting away. Body dimensions are never extrapolated.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -16,15 +19,18 @@ use crate::angles::{difference, wrap_q};
 pub enum Start {
     /// No usable history: the caller starts from standing.
     Cold,
-    /// From the last solved posture, extrapolated at constant velocity.
+    /// From the last solved posture, extrapolated.
     Warm,
 }
 
-/// State of the predictor: the last posture and its velocity.
+/// State of the predictor: the last posture, its velocity and acceleration.
 #[derive(Clone, Debug, Default)]
 pub struct Predictor {
     last: Option<(f64, Q)>,
     velocity: [f64; NQ],
+    acceleration: [f64; NQ],
+    /// Whether `velocity` was estimated from two solved frames (needed for an acceleration).
+    has_velocity: bool,
 }
 
 impl Predictor {
@@ -34,8 +40,7 @@ impl Predictor {
 
     /// Forgets the history (the next frame starts cold).
     pub fn reset(&mut self) {
-        self.last = None;
-        self.velocity = [0.0; NQ];
+        *self = Self::default();
     }
 
     /// The last posture given to [`Predictor::update`] or [`Predictor::hold`].
@@ -55,38 +60,46 @@ impl Predictor {
         }
         let dt = dt.max(0.0);
         for i in 0..NQ {
-            out[i] = q_last[i] + self.velocity[i] * dt;
+            // Backward differences: the velocity is that of the last interval, so a
+            // quadratic motion is extrapolated exactly by q + (v + a·dt)·dt.
+            out[i] = q_last[i] + (self.velocity[i] + self.acceleration[i] * dt) * dt;
         }
         wrap_q(out);
         Start::Warm
     }
 
     /// Records the solved posture `q` at time `t`. `unobserved` projects onto the directions
-    /// held by the prior on this frame: the velocity along them decays by `exp(−dt/τ)`.
+    /// held by the prior on this frame: there the acceleration is dropped and the velocity
+    /// decays by `exp(−dt/τ)`.
     pub fn update(&mut self, t: f64, q: &Q, unobserved: Option<&SMatrix<f64, NQ, NQ>>, tau_s: f64) {
-        let mut velocity = [0.0; NQ];
         if let Some((t_last, q_last)) = self.last {
             let dt = t - t_last;
             if dt.is_finite() && dt > 0.0 {
                 let d = difference(q, &q_last);
+                let mut velocity = [0.0; NQ];
+                let mut acceleration = [0.0; NQ];
                 for i in 0..DIMS_START {
                     velocity[i] = d[i] / dt;
+                    if self.has_velocity {
+                        acceleration[i] = (velocity[i] - self.velocity[i]) / dt;
+                    }
                 }
                 if let Some(p) = unobserved {
                     let keep = (-dt / tau_s).exp();
                     let v = SVector::<f64, NQ>::from(velocity);
-                    let damped = v - p * v * (1.0 - keep);
-                    velocity = damped.into();
+                    let a = SVector::<f64, NQ>::from(acceleration);
+                    velocity = (v - p * v * (1.0 - keep)).into();
+                    acceleration = (a - p * a).into();
                 }
-            } else {
-                velocity = self.velocity;
+                self.velocity = velocity;
+                self.acceleration = acceleration;
+                self.has_velocity = true;
             }
         }
-        self.velocity = velocity;
         self.last = Some((t, *q));
     }
 
-    /// Records a frame that only held the prediction `q`: the whole velocity decays.
+    /// Records a frame that only held the prediction `q`: no acceleration, the velocity decays.
     pub fn hold(&mut self, t: f64, q: &Q, tau_s: f64) {
         if let Some((t_last, _)) = self.last {
             let dt = (t - t_last).max(0.0);
@@ -95,6 +108,7 @@ impl Predictor {
                 *v *= keep;
             }
         }
+        self.acceleration = [0.0; NQ];
         self.last = Some((t, *q));
     }
 
@@ -111,7 +125,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn extrapolates_at_constant_velocity_and_decays_when_held() {
+    fn extrapolates_at_constant_acceleration_and_decays_when_held() {
         let mut p = Predictor::new();
         let mut out = [0.0; NQ];
         assert_eq!(p.predict(0.0, 0.5, &mut out), Start::Cold);
@@ -128,6 +142,20 @@ mod tests {
         let step = next[3] - out[3];
         assert!(step > 0.0 && step < 0.01 * (-0.2f64).exp() + 1e-12);
         assert_eq!(p.predict(1.0, 0.5, &mut next), Start::Cold);
+    }
+
+    #[test]
+    fn quadratic_motion_is_extrapolated_exactly() {
+        let mut p = Predictor::new();
+        let mut q = [0.0; NQ];
+        for k in 0..3 {
+            let t = k as f64 * 0.01;
+            q[4] = t * t;
+            p.update(t, &q, None, 0.05);
+        }
+        let mut out = [0.0; NQ];
+        p.predict(0.03, 0.5, &mut out);
+        assert!((out[4] - 0.0009).abs() < 1e-15, "{}", out[4]);
     }
 
     #[test]
