@@ -5,9 +5,9 @@
 use super::hidden::{Bench, HEADER, HiddenResult};
 use super::metrics::QError;
 use super::output::{Chart, Series, Style, Table, f};
-use super::reconstruct::tracking_solver;
+use super::reconstruct::{calibration_frames, tracking_solver};
 use super::{StudyError, StudyOptions, TAGS, doublet_indices, progress_bar};
-use crate::{DimensionMode, Solver, SolverConfig};
+use crate::Solver;
 use bip_capture::synthetic::Subject;
 use serde::Serialize;
 
@@ -125,10 +125,7 @@ impl GapBench {
         let model = subject.model().clone();
         let mut solver = tracking_solver(&model);
         let rate = subject.rate_hz();
-        let window = match SolverConfig::default().dims {
-            DimensionMode::Calibrated { window_frames } => window_frames as u64,
-            DimensionMode::Free => 0,
-        };
+        let window = calibration_frames();
         let start = (rate as u64).max(window + (rate * 0.1) as u64);
         let mut subject = subject;
         for i in 0..start {

@@ -3,7 +3,7 @@
 
 use super::metrics::{QError, mean};
 use super::output::{Chart, Series, Style, Table, f};
-use super::reconstruct::{solve_cold, static_solver, tracking_solver};
+use super::reconstruct::{calibration_frames, solve_cold, static_solver, tracking_solver};
 use super::{StudyError, StudyOptions, progress_bar};
 use bip_capture::synthetic::SubjectConfig;
 use bip_model::Model;
@@ -39,10 +39,7 @@ pub fn run(options: &StudyOptions) -> Result<NoiseSummary, StudyError> {
     }
     let model = Model::bip2000();
     let bar = progress_bar(options, LEVELS_M.len() as u64, "noise");
-    let window = match crate::SolverConfig::default().dims {
-        crate::DimensionMode::Calibrated { window_frames } => window_frames as u64,
-        crate::DimensionMode::Free => 0,
-    };
+    let window = calibration_frames();
     let mut rows = Vec::with_capacity(LEVELS_M.len());
     for noise in LEVELS_M {
         let config = SubjectConfig {

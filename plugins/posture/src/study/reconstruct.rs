@@ -31,3 +31,11 @@ pub(crate) fn solve_cold(solver: &mut Solver, frame: &MarkerFrame) -> Posture {
     solver.reset();
     solver.solve(frame)
 }
+
+/// Frames the tracking solver spends calibrating the body dimensions before holding them.
+pub(crate) fn calibration_frames() -> u64 {
+    match SolverConfig::default().dims {
+        DimensionMode::Calibrated { window_frames } => window_frames as u64,
+        DimensionMode::Free => 0,
+    }
+}
