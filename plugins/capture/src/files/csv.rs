@@ -2,6 +2,7 @@
 //! for a missing marker. bipmirror writes model coordinates in metres; reading assumes the same
 //! unless [`ReadOptions`] says otherwise. The rate comes from the time column.
 
+use super::cells::{self, BadCell};
 use super::{Format, LabAxes, LengthUnit, ReadOptions, Recording, SourceInfo, labels};
 use crate::MarkerFrame;
 use std::fmt::Write as _;
@@ -24,6 +25,15 @@ pub enum CsvError {
     NoRate { reason: String },
     #[error(transparent)]
     Axes(#[from] super::AxesError),
+}
+
+/// The error of a bad cell on line `line`.
+fn bad(line: usize) -> impl Fn(BadCell) -> CsvError {
+    move |b| CsvError::BadNumber {
+        line,
+        column: b.column,
+        text: b.text,
+    }
 }
 
 /// Reads a CSV table from memory.
@@ -75,19 +85,6 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, CsvError> {
     let labels: Arc<[String]> = unique.into();
     let (conversion, units_from, axes_from) =
         opts.resolve(None, None, LengthUnit::M, LabAxes::MODEL)?;
-    let cell = |s: &str, line: usize, column: usize| -> Result<Option<f64>, CsvError> {
-        let s = s.trim();
-        if s.is_empty() || s.eq_ignore_ascii_case("nan") {
-            return Ok(None);
-        }
-        s.parse::<f64>()
-            .map(|v| v.is_finite().then_some(v))
-            .map_err(|_| CsvError::BadNumber {
-                line,
-                column,
-                text: s.chars().take(40).collect(),
-            })
-    };
     let mut frames = Vec::new();
     // Each marker slot must be paid for by a byte of the file (see the TRC reader).
     let mut slot_budget = bytes.len();
@@ -99,33 +96,14 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, CsvError> {
                 markers: labels.len(),
             })?;
         let c: Vec<&str> = line.split(',').collect();
-        let t = cell(c[0], k + 1, 1)?.ok_or_else(|| CsvError::BadNumber {
-            line: k + 1,
-            column: 1,
-            text: c[0].into(),
+        let t = cells::number(c[0], 0).map_err(bad(k + 1))?.ok_or_else(|| {
+            bad(k + 1)(BadCell {
+                column: 1,
+                text: c[0].chars().take(40).collect(),
+            })
         })?;
         let mut f = MarkerFrame::empty(labels.clone(), t, frames.len() as u64);
-        for (m, slot) in f.markers.iter_mut().enumerate() {
-            let mut xyz = [0.0; 3];
-            let mut present = true;
-            for (a, v) in xyz.iter_mut().enumerate() {
-                let col = 1 + 3 * m + a;
-                match c
-                    .get(col)
-                    .map(|s| cell(s, k + 1, col + 1))
-                    .transpose()?
-                    .flatten()
-                {
-                    Some(x) => *v = x,
-                    None => present = false,
-                }
-            }
-            *slot = if present {
-                conversion.to_model(xyz)
-            } else {
-                None
-            };
-        }
+        cells::markers(&c, 1, &conversion, &mut f.markers).map_err(bad(k + 1))?;
         frames.push(f);
     }
     let rate = match (frames.first(), frames.last()) {

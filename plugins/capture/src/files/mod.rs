@@ -7,6 +7,7 @@
 
 pub mod axes;
 pub mod c3d;
+mod cells;
 pub mod csv;
 mod labels;
 pub mod trc;

@@ -2,6 +2,7 @@
 //! axes are OpenSim's (Y up, X forward) unless [`ReadOptions`] says otherwise. Empty or NaN
 //! cells are missing markers.
 
+use super::cells::{self, BadCell};
 use super::{
     Format, LabAxes, LengthUnit, ReadOptions, Recording, SourceInfo, WriteOptions, labels,
 };
@@ -35,7 +36,7 @@ pub enum TrcError {
 }
 
 /// Splits a TRC line into cells: by tabs, or by runs of spaces when the line has no tab.
-fn cells(line: &str) -> Vec<&str> {
+fn split_cells(line: &str) -> Vec<&str> {
     if line.contains('\t') {
         line.split('\t').map(str::trim).collect()
     } else {
@@ -43,18 +44,13 @@ fn cells(line: &str) -> Vec<&str> {
     }
 }
 
-/// Parses a cell: `None` when empty or NaN.
-fn number(cell: &str, line: usize, column: usize) -> Result<Option<f64>, TrcError> {
-    if cell.is_empty() || cell.eq_ignore_ascii_case("nan") {
-        return Ok(None);
+/// The error of a bad cell on line `line`.
+fn bad(line: usize) -> impl Fn(BadCell) -> TrcError {
+    move |b| TrcError::BadNumber {
+        line,
+        column: b.column,
+        text: b.text,
     }
-    cell.parse::<f64>()
-        .map(|v| v.is_finite().then_some(v))
-        .map_err(|_| TrcError::BadNumber {
-            line,
-            column,
-            text: cell.chars().take(40).collect(),
-        })
 }
 
 /// Reads a TRC file from memory.
@@ -67,8 +63,8 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
             reason: "first line does not start with PathFileType".into(),
         });
     }
-    let keys = cells(lines.next().unwrap_or_default());
-    let values = cells(lines.next().unwrap_or_default());
+    let keys = split_cells(lines.next().unwrap_or_default());
+    let values = split_cells(lines.next().unwrap_or_default());
     let field = |name: &str| {
         keys.iter()
             .position(|k| k.eq_ignore_ascii_case(name))
@@ -86,7 +82,7 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
     if !(rate.is_finite() && rate > 0.0) {
         return Err(TrcError::NoRate { rate });
     }
-    let label_cells = cells(lines.next().unwrap_or_default());
+    let label_cells = split_cells(lines.next().unwrap_or_default());
     let mut raw_labels: Vec<String> = label_cells
         .iter()
         .skip(2)
@@ -125,7 +121,7 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
     let mut first_frame = None;
     for (k, line) in lines.enumerate() {
         let line_no = k + 6;
-        let c = cells(line);
+        let c = split_cells(line);
         if c.iter().all(|s| s.is_empty()) {
             continue;
         }
@@ -136,36 +132,19 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
                 line: line_no,
                 markers: n_markers,
             })?;
-        let frame_no = number(c[0], line_no, 1)?
+        let frame_no = cells::number(c[0], 0)
+            .map_err(bad(line_no))?
             .map(|f| f.max(0.0) as u64)
             .unwrap_or(i as u64 + 1);
         first_frame.get_or_insert(frame_no);
         let time = match c.get(1) {
-            Some(t) => number(t, line_no, 2)?.unwrap_or(i as f64 / rate),
+            Some(t) => cells::number(t, 1)
+                .map_err(bad(line_no))?
+                .unwrap_or(i as f64 / rate),
             None => i as f64 / rate,
         };
         let mut frame = MarkerFrame::empty(labels.clone(), time, frame_no);
-        for (m, slot) in frame.markers.iter_mut().enumerate() {
-            let mut xyz = [0.0; 3];
-            let mut present = true;
-            for (a, v) in xyz.iter_mut().enumerate() {
-                let col = 2 + 3 * m + a;
-                match c
-                    .get(col)
-                    .map(|s| number(s, line_no, col + 1))
-                    .transpose()?
-                    .flatten()
-                {
-                    Some(x) => *v = x,
-                    None => present = false,
-                }
-            }
-            *slot = if present {
-                conversion.to_model(xyz)
-            } else {
-                None
-            };
-        }
+        cells::markers(&c, 2, &conversion, &mut frame.markers).map_err(bad(line_no))?;
         frames.push(frame);
     }
     Ok(Recording {

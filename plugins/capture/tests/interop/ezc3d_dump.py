@@ -7,12 +7,11 @@ positions of a few sampled frames, per-label sums of valid coordinates, scaled a
 and events. Needs `pip install ezc3d`.
 Usage: ezc3d_dump.py FILE.c3d...
 """
-import json
-import math
 import sys
 
 import ezc3d
 import numpy as np
+from dumpjson import print_dumps
 
 
 def param(c, group, name):
@@ -78,15 +77,4 @@ def dump(path):
     }
 
 
-def clean(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, list):
-        return [clean(v) for v in o]
-    if isinstance(o, dict):
-        return {k: clean(v) for k, v in o.items()}
-    return o
-
-
-for p in sys.argv[1:]:
-    print(json.dumps(clean(dump(p))), flush=True)
+print_dumps(dump, sys.argv[1:])

@@ -3,13 +3,12 @@
 the same layout as ezc3d_dump.py (without events). Needs `pip install c3d`.
 Usage: pyc3d_dump.py FILE.c3d...
 """
-import json
-import math
 import sys
 import warnings
 
 import c3d
 import numpy as np
+from dumpjson import print_dumps
 
 
 def dump(path):
@@ -55,16 +54,5 @@ def dump(path):
     }
 
 
-def clean(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, list):
-        return [clean(v) for v in o]
-    if isinstance(o, dict):
-        return {k: clean(v) for k, v in o.items()}
-    return o
-
-
 warnings.simplefilter("ignore")
-for p in sys.argv[1:]:
-    print(json.dumps(clean(dump(p))), flush=True)
+print_dumps(dump, sys.argv[1:])

@@ -969,3 +969,28 @@ fn mutated_samples_never_panic() {
     println!("mutated inputs: {ok} read, {rejected} rejected");
     assert!(ok > 0 && rejected > 0);
 }
+
+#[test]
+fn c3d_with_more_than_65535_frames_roundtrips() {
+    let labels: Arc<[String]> = vec!["A".to_string(), "B".to_string()].into();
+    let n = 70_000u64;
+    let frames = (0..n)
+        .map(|i| {
+            let mut f = MarkerFrame::empty(labels.clone(), i as f64 / 1000.0, i);
+            f.markers[0] = Some(Point3::new(i as f64 * 1e-5, 1.0, 0.0));
+            f
+        })
+        .collect();
+    let rec = Recording::new(labels, 1000.0, frames, Format::C3d);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("long.c3d");
+    files::write(&path, &rec).unwrap();
+    let back = files::read(&path, &ReadOptions::default()).unwrap();
+    assert_eq!(back.frames.len(), n as usize);
+    let last = back.frames.last().unwrap().markers[0].unwrap();
+    assert!((last.x - (n - 1) as f64 * 1e-5).abs() < 1e-6);
+    if python_has("ezc3d, numpy") {
+        let d = &python_dump("ezc3d_dump.py", std::slice::from_ref(&path))[0];
+        assert_eq!(d["n_frames"], n, "ezc3d: {}", d["error"]);
+    }
+}

@@ -50,12 +50,9 @@ pub fn write(rec: &Recording, opts: &WriteOptions) -> Result<Vec<u8>, C3dError> 
     w.param("POINT", "RATE", Value::Float(&[rec.rate_hz as f32]))?;
     // DATA_START is patched below, once the section size is known.
     w.param("POINT", "DATA_START", Value::Int(&[0]))?;
-    // Counts above 32767 are stored as unsigned words, above 65535 as a float (as ezc3d does).
-    if n_frames <= 65535 {
-        w.param("POINT", "FRAMES", Value::Int(&[n_frames as u16 as i16]))?;
-    } else {
-        w.param("POINT", "FRAMES", Value::Float(&[n_frames as f32]))?;
-    }
+    // An unsigned word, saturated at 65535: longer recordings are counted by TRIAL:ACTUAL_*_FIELD.
+    let frames_word = n_frames.min(65535) as u16 as i16;
+    w.param("POINT", "FRAMES", Value::Int(&[frames_word]))?;
     for (k, chunk) in rec.labels.chunks(255).enumerate() {
         let name = if k == 0 {
             "LABELS".to_string()
