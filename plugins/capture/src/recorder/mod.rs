@@ -44,6 +44,8 @@ pub enum RecorderError {
         got: usize,
         want: usize,
     },
+    #[error("frame {frame_no} is labelled differently from the recording")]
+    LabelsDiffer { frame_no: u64 },
     #[error("rate {rate_hz} Hz is not positive")]
     BadRate { rate_hz: f64 },
     #[error("cannot read journal {path}: {source}")]
@@ -172,6 +174,12 @@ impl Recorder {
                 frame_no: frame.frame_no,
                 got: frame.markers.len(),
                 want: self.labels.len(),
+            });
+        }
+        // Frames of one stream share the labels' Arc: the content is compared only otherwise.
+        if !Arc::ptr_eq(&frame.labels, &self.labels) && frame.labels != self.labels {
+            return Err(RecorderError::LabelsDiffer {
+                frame_no: frame.frame_no,
             });
         }
         journal::frame_payload(frame, &mut self.payload);

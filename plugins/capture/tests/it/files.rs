@@ -888,6 +888,9 @@ fn recorder_finish_writes_c3d_and_fills_frame_gaps() {
     }
     let bad = MarkerFrame::empty(Arc::from(vec!["X".to_string()]), 0.0, 99);
     assert!(rec.push(&bad).is_err());
+    let renamed: Arc<[String]> = (1..=5).map(|i| format!("R{i}")).collect::<Vec<_>>().into();
+    let e = rec.push(&MarkerFrame::empty(renamed, 0.0, 99)).unwrap_err();
+    assert!(e.to_string().contains("labelled differently"), "{e}");
     let c3d = dir.path().join("out.c3d");
     let summary = rec.finish(&c3d).unwrap();
     assert_eq!(
