@@ -62,7 +62,7 @@ impl Default for SolverConfig {
             max_iterations: 12,
             tolerance_m: 1e-10,
             step_tolerance: 1e-8,
-            decrease_tolerance: 1e-8,
+            decrease_tolerance: 1e-6,
             min_markers: 3,
             rank_tolerance: 1e-6,
             observability_threshold: 1e-4,
