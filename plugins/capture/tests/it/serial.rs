@@ -216,12 +216,19 @@ fn text_fallback_when_bx_is_unknown() {
 
 #[test]
 fn falls_back_to_a_slower_baud_rate_that_works() {
-    let (path, emu, _) = emulator(|c| c.device.max_baud = 230_400, 600.0);
-    let tracker = Tracker::connect(&path, &driver(&emu)).expect("connect");
-    assert_eq!(take(&tracker, 20, Duration::from_secs(10)).len(), 20);
-    let s = tracker.stop();
-    assert_eq!(s.baud, 230_400);
-    assert!(emu.stats().resets >= 2, "one reset per failed rate");
+    // Both resets: out of band, and a NUL byte in band (what a UART delivers for a BREAK).
+    for in_band in [false, true] {
+        let (path, emu, _) = emulator(|c| c.device.max_baud = 230_400, 600.0);
+        let mut cfg = driver(&emu);
+        if in_band {
+            cfg.reset = bip_capture::ndi::ResetOp::NulByte;
+        }
+        let tracker = Tracker::connect(&path, &cfg).expect("connect");
+        assert_eq!(take(&tracker, 20, Duration::from_secs(10)).len(), 20);
+        let s = tracker.stop();
+        assert_eq!(s.baud, 230_400);
+        assert!(emu.stats().resets >= 2, "one reset per failed rate");
+    }
 }
 
 #[test]
