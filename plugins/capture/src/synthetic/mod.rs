@@ -38,6 +38,12 @@ pub const SOLE_TAGS: [usize; 10] = [1, 2, 3, 4, 11, 12, 13, 14, 20, 21];
 /// height), deliberately not the model's nominal ones.
 pub const DEFAULT_DIMS: [f64; 4] = [0.105, 0.43, 0.42, 0.075];
 
+/// Default cadence (steps per minute).
+pub const NATURAL_CADENCE_SPM: f64 = 110.0;
+/// Walking speed at which the stance foot of the gait curves stays in place at
+/// [`NATURAL_CADENCE_SPM`] (step length 0.61 m; measured on the stance ankle at mid-stance).
+pub const NATURAL_SPEED_MPS: f64 = 1.12;
+
 /// Phases sampled over one cycle to derive the pelvis height from the feet.
 const HEIGHT_SAMPLES: usize = 240;
 /// Harmonics kept in the pelvis height curve.
@@ -83,7 +89,9 @@ pub enum SyntheticError {
 /// How the synthetic subject walks and how it is observed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SubjectConfig {
-    /// Mean walking speed (m/s); the pelvis advances along +X unless `treadmill`.
+    /// Mean walking speed (m/s); the pelvis advances along +X unless `treadmill`. The
+    /// default, [`NATURAL_SPEED_MPS`], is the speed at which the stance foot does not slide
+    /// with the default cadence; other speeds make the feet skate a little.
     pub speed_mps: f64,
     /// Steps per minute (two steps per gait cycle).
     pub cadence_spm: f64,
@@ -106,8 +114,8 @@ pub struct SubjectConfig {
 impl Default for SubjectConfig {
     fn default() -> Self {
         SubjectConfig {
-            speed_mps: 1.3,
-            cadence_spm: 110.0,
+            speed_mps: NATURAL_SPEED_MPS,
+            cadence_spm: NATURAL_CADENCE_SPM,
             treadmill: false,
             rate_hz: 600.0,
             dims: DEFAULT_DIMS,

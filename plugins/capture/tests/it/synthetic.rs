@@ -150,6 +150,29 @@ fn feet_stay_on_the_ground_in_stance_and_never_sink() {
 }
 
 #[test]
+fn the_stance_foot_does_not_skate_at_the_natural_speed() {
+    let s = subject(SubjectConfig {
+        rate_hz: 200.0,
+        ..short()
+    });
+    let model = Model::bip2000();
+    let mut data = model.new_data();
+    let period = 1.0 / s.stride_hz();
+    // The right ankle from 12 % to 45 % of the cycle (foot flat, single support).
+    let ankle_x = |t: f64, data: &mut bip_model::Data| {
+        let q = s.truth_at(t);
+        model.forward_kinematics(data, &q);
+        model.point_position(data, &q, &model.tag_point(4)).x
+    };
+    for cycle in 0..2 {
+        let t0 = (cycle as f64 + 0.12) * period;
+        let t1 = (cycle as f64 + 0.45) * period;
+        let slide = ankle_x(t1, &mut data) - ankle_x(t0, &mut data);
+        assert!(slide.abs() < 0.015, "stance ankle slides {slide} m");
+    }
+}
+
+#[test]
 fn noise_free_markers_are_the_forward_kinematics_of_the_truth() {
     let mut s = subject(short());
     let model = Model::bip2000();
