@@ -12,7 +12,7 @@
 //! The rank counts singular values above `rank_tolerance · √trace(JᵀJ)` (√trace is within a
 //! factor √n of σ_max). Allocation-free (fixed-size nalgebra matrices).
 
-use nalgebra::{Matrix3, SMatrix, SymmetricEigen};
+use nalgebra::{Matrix4, SMatrix, SymmetricEigen, Vector4};
 
 use bip_model::NQ;
 
@@ -39,14 +39,18 @@ pub struct Analysis {
 pub struct Observability {
     scratch: SMatrix<f64, NQ, NQ>,
     projector: SMatrix<f64, NQ, NQ>,
-    /// Eigenvectors of the smallest eigenvalues at the last analysis (warm start).
-    basis: SMatrix<f64, NQ, N_SINGULAR>,
+    /// Eigenvectors of the smallest eigenvalues at the last analysis (warm start): the
+    /// reported ones and a guard vector, so the third converges at the rate λ3/λ5.
+    basis: SMatrix<f64, NQ, BLOCK>,
     basis_valid: bool,
 }
 
-/// Block inverse iterations of the fast path at most, and the relative residual it accepts.
+/// Vectors of the block inverse iteration (the reported ones plus a guard).
+const BLOCK: usize = N_SINGULAR + 1;
+/// Block inverse iterations of the fast path at most, and the relative residual it accepts
+/// on the reported eigenpairs (a Ritz value is within the residual norm of an eigenvalue).
 const FAST_ITERATIONS: usize = 4;
-const FAST_RESIDUAL: f64 = 1e-4;
+const FAST_RESIDUAL: f64 = 1e-3;
 
 impl Default for Observability {
     fn default() -> Self {
@@ -137,20 +141,20 @@ impl Observability {
         for _ in 0..FAST_ITERATIONS {
             let w = chol.solve(&v);
             v = orthonormal(w)?;
-            let t: Matrix3<f64> = v.transpose() * self.scratch * v;
+            let t: Matrix4<f64> = v.transpose() * self.scratch * v;
             let ritz = SymmetricEigen::try_new(t, f64::EPSILON, 1000)?;
-            let mut order = [0, 1, 2];
+            let mut order = [0, 1, 2, 3];
             order.sort_unstable_by(|&a, &b| ritz.eigenvalues[a].total_cmp(&ritz.eigenvalues[b]));
-            let y = Matrix3::from_fn(|r, c| ritz.eigenvectors[(r, order[c])]);
+            let y = Matrix4::from_fn(|r, c| ritz.eigenvectors[(r, order[c])]);
             v *= y;
             let lambda = order.map(|k| ritz.eigenvalues[k]);
-            let residual = self.scratch * v - v * Matrix3::from_diagonal(&lambda.into());
+            let residual = self.scratch * v - v * Matrix4::from_diagonal(&Vector4::from(lambda));
             let converged = (0..N_SINGULAR).all(|k| {
                 residual.column(k).norm() <= FAST_RESIDUAL * lambda[k].abs() + 1e-13 * trace
             });
             if converged {
                 self.basis = v;
-                return Some(lambda);
+                return Some([lambda[0], lambda[1], lambda[2]]);
             }
         }
         None
@@ -181,11 +185,11 @@ impl Observability {
         }
         out.rank = (0..unknowns).filter(|&k| sigma(k) > rank_floor).count() as u32;
         out.null_directions = (0..unknowns).filter(|&k| sigma(k) < null_floor).count() as u32;
-        for k in 0..N_SINGULAR {
+        for k in 0..BLOCK {
             self.basis
                 .set_column(k, &decomposition.eigenvectors.column(order[k]));
         }
-        self.basis_valid = unknowns >= N_SINGULAR;
+        self.basis_valid = unknowns >= BLOCK;
         for k in 0..out.null_directions as usize {
             let v = decomposition.eigenvectors.column(order[k]);
             self.projector += v * v.transpose();
@@ -199,8 +203,8 @@ impl Observability {
 }
 
 /// Orthonormal columns spanning those of `w` (modified Gram-Schmidt), or `None` if degenerate.
-fn orthonormal(mut w: SMatrix<f64, NQ, N_SINGULAR>) -> Option<SMatrix<f64, NQ, N_SINGULAR>> {
-    for k in 0..N_SINGULAR {
+fn orthonormal(mut w: SMatrix<f64, NQ, BLOCK>) -> Option<SMatrix<f64, NQ, BLOCK>> {
+    for k in 0..BLOCK {
         for j in 0..k {
             let d = w.column(j).dot(&w.column(k));
             let cj = w.column(j).into_owned();
