@@ -252,4 +252,34 @@ mod tests {
             (23, 24, 1, 0b110)
         );
     }
+
+    #[test]
+    fn warm_started_fast_path_matches_the_full_spectrum() {
+        let cfg = SolverConfig::default();
+        let all = [true; NQ];
+        let spd = |e: f64| {
+            let m =
+                SMatrix::<f64, NQ, NQ>::from_fn(|i, j| ((i * 7 + j * 3) as f64 * 0.37 + e).sin());
+            m.transpose() * m + SMatrix::identity() * 1e-3
+        };
+        let mut obs = Observability::new();
+        obs.analyse(&spd(0.0), &all, &cfg); // full path, sets the warm start
+        assert!(obs.basis_valid);
+        for step in 1..5 {
+            let h = spd(1e-3 * step as f64);
+            let a = obs.analyse(&h, &all, &cfg);
+            assert!(obs.basis_valid, "warm start kept");
+            let mut eig: Vec<f64> = h.symmetric_eigenvalues().iter().copied().collect();
+            eig.sort_by(f64::total_cmp);
+            for k in 0..N_SINGULAR {
+                let exact = eig[k].sqrt();
+                assert!(
+                    (a.smallest_singular[k] - exact).abs() <= 1e-3 * exact,
+                    "{k}: {} vs {exact}",
+                    a.smallest_singular[k]
+                );
+            }
+            assert_eq!((a.rank, a.null_directions), (25, 0));
+        }
+    }
 }

@@ -61,7 +61,10 @@ fn noise_free_walk_converges_to_1e_9_m_in_at_most_4_iterations_on_every_frame() 
             assert!(max_angle_error_deg(&p.q, &s.truth(i)) < 1e-6, "frame {i}");
             total_iterations += r.iterations;
         }
-        assert!(total_iterations <= 3 * 400, "{total_iterations} iterations");
+        assert!(
+            total_iterations <= 600,
+            "{total_iterations} iterations in 400 frames"
+        );
     }
 }
 
