@@ -3,6 +3,7 @@
 //! `.mot` (named coordinates, degrees for angles), with a summary or `--json` statistics.
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -143,10 +144,11 @@ pub fn run(a: SolveArgs) -> CliResult {
         std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     let stats = statistics(&solver, &input, &postures, outputs);
+    let mut out = std::io::stdout().lock();
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&stats)?);
+        writeln!(out, "{}", serde_json::to_string_pretty(&stats)?)?;
     } else {
-        print_summary(&stats);
+        print_summary(&mut out, &stats)?;
     }
     Ok(())
 }
@@ -378,41 +380,48 @@ fn statistics(
     }
 }
 
-fn print_summary(s: &Stats) {
-    println!(
+fn print_summary(out: &mut impl std::io::Write, s: &Stats) -> std::io::Result<()> {
+    writeln!(
+        out,
         "solved {} frames at {} Hz with marker set {}",
         s.frames, s.rate_hz, s.marker_set
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "  solve time: median {:.1} µs, p99 {:.1} µs, max {:.1} µs",
         s.solve_time_us_median, s.solve_time_us_p99, s.solve_time_us_max
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "  iterations: mean {:.2}, max {}",
         s.iterations_mean, s.iterations_max
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "  residual: RMS {:.3} mm, max {:.3} mm",
         s.residual_rms_m * 1e3,
         s.residual_max_m * 1e3
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "  frames: {} converged, {} flagged ({} rank-deficient, {} held)",
         s.converged_frames, s.flagged_frames, s.rank_deficient_frames, s.held_frames
-    );
+    )?;
     let d = s.dims_m;
-    print!(
+    write!(
+        out,
         "  body dimensions: hip half-width {:.4} m, femur {:.4} m, tibia {:.4} m, ankle height {:.4} m",
         d[0], d[1], d[2], d[3]
-    );
+    )?;
     match s.calibration_rms_m {
-        Some(rms) => println!(" (calibrated, RMS {:.3} mm)", rms * 1e3),
-        None => println!(),
+        Some(rms) => writeln!(out, " (calibrated, RMS {:.3} mm)", rms * 1e3)?,
+        None => writeln!(out)?,
     }
     if let Some(e) = s.truth_angle_rms_deg {
-        println!("  against the synthetic truth: angle RMS {e:.4} deg");
+        writeln!(out, "  against the synthetic truth: angle RMS {e:.4} deg")?;
     }
     for p in &s.outputs {
-        println!("  wrote {}", p.display());
+        writeln!(out, "  wrote {}", p.display())?;
     }
+    Ok(())
 }
