@@ -272,9 +272,11 @@ fn every_sample_reads_or_fails_cleanly() {
         }
     }
     println!("failed cleanly: {failed:#?}");
+    // Only the corrupt parameter section is unreadable (every reader fails on it); the other
+    // odd files (Dance.c3d, BKIN, phasespace, MIPS) read.
     let names: Vec<&str> = failed.iter().map(|(n, _)| n.as_str()).collect();
-    assert!(names.contains(&"bad_parameter_section.c3d"), "{names:?}");
-    assert!(failed.len() <= 2, "{failed:#?}");
+    assert_eq!(names, ["bad_parameter_section.c3d"]);
+    assert!(failed[0].1.contains("bad parameter section at byte"), "{}", failed[0].1);
 }
 
 #[test]

@@ -66,7 +66,7 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, C3dError> {
         return Err(C3dError::NoRate { rate });
     }
 
-    let mut raw_labels = Vec::with_capacity(n_points);
+    let mut raw_labels = Vec::new();
     for name in [
         "LABELS", "LABELS2", "LABELS3", "LABELS4", "LABELS5", "LABELS6", "LABELS7", "LABELS8",
     ] {
@@ -76,12 +76,25 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, C3dError> {
         }
     }
     raw_labels.truncate(n_points);
-    if raw_labels.len() < n_points {
+    // Without a single frame in the file, points the data could not hold get no generated
+    // label: a header count never outgrows the file.
+    let data_points = bytes.len().saturating_sub(offset) / (4 * word);
+    let labelled = if n_frames == 0 {
+        n_points.min(raw_labels.len().max(data_points))
+    } else {
+        n_points
+    };
+    if labelled < n_points {
         warnings.push(format!(
-            "{} of {n_points} points have no label",
-            n_points - raw_labels.len()
+            "header declares {n_points} points; no frame holds them, {labelled} kept"
         ));
-        raw_labels.resize(n_points, String::new());
+    }
+    if raw_labels.len() < labelled {
+        warnings.push(format!(
+            "{} of {labelled} points have no label",
+            labelled - raw_labels.len()
+        ));
+        raw_labels.resize(labelled, String::new());
     }
     let (unique, label_warnings) = labels::unique(&raw_labels);
     warnings.extend(label_warnings);
