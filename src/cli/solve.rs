@@ -10,7 +10,7 @@ use std::sync::Arc;
 use bip_capture::MarkerFrame;
 use bip_capture::files::{self, Axis, LengthUnit, ReadOptions};
 use bip_capture::synthetic::{Subject, SubjectConfig};
-use bip_model::{LimitSet, MarkerSet, Model, NQ, Q};
+use bip_model::{DIMS_START, LimitSet, MarkerSet, Model, NQ, Q};
 use bip_posture::angles::{difference, is_rotation};
 use bip_posture::{DimensionMode, Posture, Solver, SolverConfig};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -110,9 +110,20 @@ pub fn run(a: SolveArgs) -> CliResult {
     let model = Model::bip2000();
     let set = marker_set(&a.markers, &model)?;
     let input = load_input(&a, &model, &set)?;
-    let cfg = solver_config(&a)?;
+    let cfg = solver_config(&a, input.frames.len())?;
     let mut solver = Solver::try_new(model.clone(), set, cfg)?;
     solver.check_labels(&input.labels)?;
+    // Offline, the calibration can come first: fit the dimensions (and offsets) on the first
+    // frames, then solve every frame, those included, with them.
+    if matches!(cfg.dims, DimensionMode::Calibrated { .. }) {
+        for f in &input.frames {
+            solver.solve(f);
+            if solver.calibration().is_some() {
+                break;
+            }
+        }
+        solver.reset();
+    }
 
     let bar = if a.json {
         ProgressBar::hidden()
@@ -161,12 +172,16 @@ fn marker_set(name: &str, model: &Model) -> Result<MarkerSet, Box<dyn std::error
     })
 }
 
-fn solver_config(a: &SolveArgs) -> Result<SolverConfig, Box<dyn std::error::Error>> {
+/// The solver settings of the options; the calibration window is at most the recording.
+fn solver_config(
+    a: &SolveArgs,
+    n_frames: usize,
+) -> Result<SolverConfig, Box<dyn std::error::Error>> {
     let mut cfg = SolverConfig {
         dims: match a.dims {
             DimsArg::Free => DimensionMode::Free,
             DimsArg::Calibrated => DimensionMode::Calibrated {
-                window_frames: a.window,
+                window_frames: a.window.min(n_frames).max(1),
             },
         },
         limits: match a.limits {
@@ -373,11 +388,25 @@ fn statistics(
             .count(),
         rank_deficient_frames: count(bip_posture::PostureFlags::RANK_DEFICIENT),
         held_frames: count(bip_posture::PostureFlags::HELD_PREDICTION),
-        dims_m: solver.dims(),
+        dims_m: match solver.calibration() {
+            Some(c) => c.dims,
+            None => mean_dims(postures),
+        },
         calibration_rms_m: solver.calibration().map(|c| c.rms_m),
         truth_angle_rms_deg,
         outputs,
     }
+}
+
+/// Mean of the per-frame body dimensions (free mode).
+fn mean_dims(postures: &[Posture]) -> [f64; 4] {
+    let mut d = [0.0; 4];
+    for p in postures {
+        for (k, v) in d.iter_mut().enumerate() {
+            *v += p.q[DIMS_START + k] / postures.len().max(1) as f64;
+        }
+    }
+    d
 }
 
 fn print_summary(out: &mut impl std::io::Write, s: &Stats) -> std::io::Result<()> {
@@ -415,7 +444,7 @@ fn print_summary(out: &mut impl std::io::Write, s: &Stats) -> std::io::Result<()
     )?;
     match s.calibration_rms_m {
         Some(rms) => writeln!(out, " (calibrated, RMS {:.3} mm)", rms * 1e3)?,
-        None => writeln!(out)?,
+        None => writeln!(out, " (mean of the per-frame estimates)")?,
     }
     if let Some(e) = s.truth_angle_rms_deg {
         writeln!(out, "  against the synthetic truth: angle RMS {e:.4} deg")?;
