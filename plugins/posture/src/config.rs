@@ -25,7 +25,7 @@ pub struct SolverConfig {
     pub dims: DimensionMode,
     /// Bounds on q (pelvis rotations are always unbounded and wrapped).
     pub limits: LimitSet,
-    /// Weight of the prior toward the prediction along unobserved directions [m² per unit²].
+    /// Weight of the prior along unobserved directions [m² per unit²] (see [`crate::solver`]).
     pub prior_weight: f64,
     /// Gauss-Newton iterations per frame at most (rejected damped steps count).
     pub max_iterations: usize,

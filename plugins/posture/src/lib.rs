@@ -4,8 +4,8 @@
 //! Gauss-Newton iteration fits q ∈ R^25 (15 joints, the free-floating pelvis, 4 body
 //! dimensions) to the visible markers. Each iteration solves a small box-constrained quadratic
 //! program ([`qp`], the report's `qld`) with the rows of occluded markers removed; pelvis
-//! rotations are unbounded and wrapped. Frames are warm-started from a constant-velocity
-//! prediction. Every frame reports its observability (rank of the marker Jacobian, smallest
+//! rotations are unbounded and wrapped. Frames are warm-started from a constant-acceleration
+//! prediction (one Gauss-Newton step per frame on smooth motion at 600 Hz). Every frame reports its observability (rank of the marker Jacobian, smallest
 //! singular values, the DOFs it cannot see); unobserved directions are held near the prediction
 //! by a prior and flagged. Body dimensions are either estimated every frame or calibrated once
 //! over a window of frames. After a warm-up the per-frame path allocates nothing.

@@ -16,7 +16,7 @@ impl PostureFlags {
     /// J has lower rank than the number of estimated unknowns.
     pub const RANK_DEFICIENT: u32 = 1 << 0;
     /// Some directions were unobserved (singular value below the observability threshold):
-    /// the prior toward the prediction held them.
+    /// the prior held them (toward the last fully observed posture).
     pub const PRIOR_APPLIED: u32 = 1 << 1;
     /// Too few markers: the posture is the prediction, not a fit.
     pub const HELD_PREDICTION: u32 = 1 << 2;

@@ -1,14 +1,18 @@
 //! The per-frame posture solver: labelled markers in, q ∈ R^25 and a report out.
 //!
 //! For each frame: map the frame's labels to the marker set (once per label list), drop
-//! occluded and non-finite markers, predict from the history (constant velocity; standing on a
-//! cold start), then run the bounded Gauss-Newton iteration. The observability of the solution
-//! (rank of J, smallest singular values, unobserved directions) is analysed on every frame;
-//! unobserved directions get a prior toward the prediction on the next frame, and on this one
-//! too when they appear (the frame is then solved again from the prediction with the prior).
-//! With too few markers the frame holds the prediction. In `Calibrated` mode the first frames
-//! fill a window, the body dimensions are fitted once on it ([`crate::calibration`]) and held
-//! fixed afterwards. After the warm-up, `solve` allocates nothing.
+//! occluded and non-finite markers, predict from the history (constant acceleration; on a cold
+//! start, standing placed rigidly onto the markers), then run the bounded Gauss-Newton
+//! iteration. The observability of the solution (rank of J, smallest singular values,
+//! unobserved directions) is analysed on every frame. Unobserved directions get a damped prior
+//! (weight `prior_weight`, only along those directions) on the next frame, and on this one too
+//! when they appear (the frame is then solved again from the prediction with the prior). Its
+//! target is the prediction for the pelvis translation and the last fully observed posture for
+//! the angles: anchoring the angles there keeps them from creeping while the null space turns
+//! with the motion, and the prediction's velocity along those directions decays. With too few
+//! markers the frame holds the prediction. In `Calibrated` mode the first frames fill a window,
+//! the body dimensions are fitted once on it ([`crate::calibration`]) and held fixed
+//! afterwards. After the warm-up, `solve` allocates nothing.
 
 use std::sync::Arc;
 use std::time::Instant;
