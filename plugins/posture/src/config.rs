@@ -125,13 +125,11 @@ impl SolverConfig {
                 reason: "must be at least 1".into(),
             });
         }
-        if let DimensionMode::Calibrated { window_frames } = self.dims {
-            if window_frames == 0 {
-                return Err(SolverError::InvalidConfig {
-                    field: "dims.window_frames",
-                    reason: "must be at least 1".into(),
-                });
-            }
+        if let DimensionMode::Calibrated { window_frames: 0 } = self.dims {
+            return Err(SolverError::InvalidConfig {
+                field: "dims.window_frames",
+                reason: "must be at least 1".into(),
+            });
         }
         Ok(())
     }

@@ -117,14 +117,14 @@ impl Observability {
         }
         let rank_floor = cfg.rank_tolerance * trace.max(0.0).sqrt();
         let null_floor = cfg.observability_threshold.max(rank_floor);
-        if let Some(smallest) = self.fast_smallest(trace) {
-            if smallest[0] >= null_floor * null_floor {
-                for k in 0..N_SINGULAR {
-                    out.smallest_singular[k] = smallest[k].max(0.0).sqrt();
-                }
-                out.rank = unknowns as u32;
-                return out;
+        if let Some(smallest) = self.fast_smallest(trace)
+            && smallest[0] >= null_floor * null_floor
+        {
+            for (s, l) in out.smallest_singular.iter_mut().zip(smallest) {
+                *s = l.max(0.0).sqrt();
             }
+            out.rank = unknowns as u32;
+            return out;
         }
         self.full(free, unknowns, rank_floor, null_floor, cfg, &mut out);
         out

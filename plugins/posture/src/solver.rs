@@ -301,10 +301,10 @@ impl Solver {
     }
 
     fn map_labels(&mut self, labels: &Arc<[String]>) {
-        if let Some(known) = &self.labels {
-            if Arc::ptr_eq(known, labels) || known[..] == labels[..] {
-                return;
-            }
+        if let Some(known) = &self.labels
+            && (Arc::ptr_eq(known, labels) || known[..] == labels[..])
+        {
+            return;
         }
         self.labels = Some(labels.clone());
         self.frame_index.fill(None);
