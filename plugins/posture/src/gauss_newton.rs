@@ -146,11 +146,6 @@ impl GaussNewton {
         &self.normal
     }
 
-    /// Model positions of the markers at the solution of the last solve.
-    pub fn positions(&self) -> &[Point3<f64>] {
-        &self.current.pos
-    }
-
     /// Solves from `q` (which must be finite) and leaves the solution in `q`.
     pub fn solve(
         &mut self,

@@ -43,11 +43,6 @@ impl Predictor {
         *self = Self::default();
     }
 
-    /// The last posture given to [`Predictor::update`] or [`Predictor::hold`].
-    pub fn last(&self) -> Option<&Q> {
-        self.last.as_ref().map(|(_, q)| q)
-    }
-
     /// Prediction at time `t` into `out`; `Cold` (and `out` untouched) without a history or
     /// after a gap longer than `max_gap_s`.
     pub fn predict(&self, t: f64, max_gap_s: f64, out: &mut Q) -> Start {

@@ -184,7 +184,8 @@ fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded()
                 named |= r.null_dofs;
                 if r.rank < r.unknowns {
                     assert!(
-                        r.flags.contains(PostureFlags::RANK_DEFICIENT) && r.null_dofs != 0,
+                        r.flags.contains(PostureFlags::RANK_DEFICIENT)
+                            && !r.null_dof_names(&model).is_empty(),
                         "{labels:?} frame {i}"
                     );
                 }
