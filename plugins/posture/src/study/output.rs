@@ -94,7 +94,7 @@ pub(crate) struct Series {
     pub style: Style,
 }
 
-/// A 2D chart; with `log_y` the y values are drawn as log10 (ticks labelled 1eN).
+/// A 2D chart; with `log_y` the y values are drawn as log10 (ticks labelled with the value).
 pub(crate) struct Chart {
     pub title: String,
     pub x_label: String,
@@ -183,7 +183,7 @@ impl Chart {
         let log = self.log_y;
         let y_fmt = move |v: &f64| {
             if log {
-                format!("1e{v:.0}")
+                format!("{:.1e}", 10f64.powf(*v))
             } else {
                 format!("{v:.3}")
             }
