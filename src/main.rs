@@ -4,6 +4,10 @@
 
 mod cli;
 
+#[cfg(feature = "gui")]
+use bipmirror::app;
+use bipmirror::pipeline;
+
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 

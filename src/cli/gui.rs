@@ -1,6 +1,237 @@
-//! TODO(owner of this module): replace this placeholder.
-use super::CliResult;
-#[derive(clap::Args, Default)] pub struct LiveArgs {}
-#[derive(clap::Args, Default)] pub struct ViewArgs {}
-pub fn live(_a: LiveArgs) -> CliResult { Err("not built yet".into()) }
-pub fn view(_a: ViewArgs) -> CliResult { Err("not built yet".into()) }
+//! `bipmirror` / `bipmirror live` / `bipmirror view FILE`: the window. The arguments choose the
+//! source (built-in emulated subject, a device, or the subject fed directly), the marker set and
+//! the solver settings; `--screenshot PATH --frames N` renders N frames, saves the picture and
+//! exits. Without a display the commands say so and point to `run --headless`.
+
+use super::{CliError, CliResult};
+use crate::pipeline::source::SourceSpec;
+use bip_capture::synthetic::SubjectConfig;
+use bip_model::{LimitSet, MarkerSet, Model};
+use bip_posture::{DimensionMode, SolverConfig};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// How the body dimensions are obtained (command-line form of [`DimensionMode`]).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DimsArg {
+    /// Estimated with the pose on every frame, as in the 2002 report.
+    Free,
+    /// Calibrated over the first frames, then fixed.
+    #[default]
+    Calibrated,
+}
+
+/// Which live source to use.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SourceKind {
+    /// The synthetic subject streamed by the built-in NDI emulator over a pseudo-terminal and
+    /// read by the real serial driver.
+    #[default]
+    Emulated,
+    /// The synthetic subject handed to the solver directly (no serial link).
+    Synthetic,
+}
+
+/// Marker set and solver settings, shared by the window and `run --headless`.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct SolveOptions {
+    /// Marker set: `report13`, `all19` or a marker-set RON file.
+    #[arg(long, default_value = "report13")]
+    pub markers: String,
+    /// How the body dimensions q22..q25 are obtained.
+    #[arg(long, value_enum, default_value_t)]
+    pub dims: DimsArg,
+    /// Frames used to calibrate the dimensions (with `--dims calibrated`).
+    #[arg(long, default_value_t = 300)]
+    pub calibration_frames: usize,
+    /// Use the robot's joint limits instead of the human ones.
+    #[arg(long)]
+    pub robot_limits: bool,
+    /// Weight of the prior on unobserved directions.
+    #[arg(long)]
+    pub prior_weight: Option<f64>,
+}
+
+impl SolveOptions {
+    pub fn marker_set(&self, model: &Model) -> Result<MarkerSet, CliError> {
+        Ok(match self.markers.as_str() {
+            "report13" => MarkerSet::report13(model),
+            "all19" => MarkerSet::all19(model),
+            path => MarkerSet::load(path, model)?,
+        })
+    }
+
+    pub fn solver_config(&self) -> Result<SolverConfig, CliError> {
+        let mut cfg = SolverConfig {
+            dims: match self.dims {
+                DimsArg::Free => DimensionMode::Free,
+                DimsArg::Calibrated => DimensionMode::Calibrated {
+                    window_frames: self.calibration_frames,
+                },
+            },
+            limits: if self.robot_limits {
+                LimitSet::Robot
+            } else {
+                LimitSet::Human
+            },
+            ..SolverConfig::default()
+        };
+        if let Some(w) = self.prior_weight {
+            cfg.prior_weight = w;
+        }
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
+
+/// The live source and its solver settings.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct SourceArgs {
+    /// Where frames come from.
+    #[arg(long, value_enum, default_value_t)]
+    pub source: SourceKind,
+    /// Serial port of a real NDI tracker (overrides `--source`).
+    #[arg(long)]
+    pub port: Option<String>,
+    /// Standard deviation of the noise on the synthetic markers (mm).
+    #[arg(long, default_value_t = 0.5)]
+    pub noise_mm: f64,
+    /// Walking speed of the synthetic subject (m/s).
+    #[arg(long, default_value_t = 1.2)]
+    pub speed: f64,
+    #[command(flatten)]
+    pub solve: SolveOptions,
+}
+
+impl SourceArgs {
+    /// The source, model, marker set and solver settings these arguments describe.
+    pub fn resolve(&self) -> Result<(SourceSpec, Arc<Model>, MarkerSet, SolverConfig), CliError> {
+        let model = Model::bip2000();
+        let set = self.solve.marker_set(&model)?;
+        let cfg = self.solve.solver_config()?;
+        let subject = SubjectConfig {
+            speed_mps: self.speed,
+            noise_std_m: self.noise_mm / 1000.0,
+            duration_s: 24.0 * 3600.0,
+            ..SubjectConfig::default()
+        };
+        let spec = match (&self.port, self.source) {
+            (Some(port), _) => SourceSpec::Device { port: port.clone() },
+            (None, SourceKind::Emulated) => SourceSpec::Emulated(subject),
+            (None, SourceKind::Synthetic) => SourceSpec::Synthetic(subject),
+        };
+        Ok((spec, model, set, cfg))
+    }
+}
+
+/// Render N frames, save a screenshot and exit.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ScreenshotArgs {
+    /// Save a screenshot of the window to this PNG and exit.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// Frames to render before the screenshot.
+    #[arg(long, default_value_t = 120)]
+    pub frames: u32,
+}
+
+#[cfg(feature = "gui")]
+impl ScreenshotArgs {
+    fn plan(&self) -> Option<crate::app::ScreenshotPlan> {
+        self.screenshot
+            .clone()
+            .map(|path| crate::app::ScreenshotPlan {
+                path,
+                frames: self.frames.max(1),
+            })
+    }
+}
+
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct LiveArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+    #[command(flatten)]
+    pub screenshot: ScreenshotArgs,
+}
+
+#[derive(clap::Args, Clone, Debug)]
+pub struct ViewArgs {
+    /// A recording: C3D, TRC or CSV.
+    pub file: PathBuf,
+    #[command(flatten)]
+    pub solve: SolveOptions,
+    #[command(flatten)]
+    pub screenshot: ScreenshotArgs,
+}
+
+const NO_DISPLAY: &str = "no display found (DISPLAY and WAYLAND_DISPLAY are unset): \
+    run the same pipeline without a window with `bipmirror run --headless --seconds 10`";
+
+pub fn live(a: LiveArgs) -> CliResult {
+    #[cfg(feature = "gui")]
+    {
+        check_display()?;
+        let (spec, model, set, cfg) = a.source.resolve()?;
+        crate::app::run(
+            crate::app::Launch::Live {
+                spec,
+                model,
+                set,
+                cfg,
+            },
+            a.screenshot.plan(),
+        )
+    }
+    #[cfg(not(feature = "gui"))]
+    {
+        let _ = a;
+        Err(without_gui())
+    }
+}
+
+pub fn view(a: ViewArgs) -> CliResult {
+    #[cfg(feature = "gui")]
+    {
+        check_display()?;
+        let recording = bip_capture::files::read(&a.file, &Default::default())?;
+        let model = Model::bip2000();
+        let set = a.solve.marker_set(&model)?;
+        let cfg = a.solve.solver_config()?;
+        let name = a.file.display().to_string();
+        crate::app::run(
+            crate::app::Launch::Replay {
+                name,
+                recording,
+                model,
+                set,
+                cfg,
+            },
+            a.screenshot.plan(),
+        )
+    }
+    #[cfg(not(feature = "gui"))]
+    {
+        let _ = a;
+        Err(without_gui())
+    }
+}
+
+#[cfg(feature = "gui")]
+fn check_display() -> CliResult {
+    let has = |v: &str| std::env::var_os(v).is_some_and(|s| !s.is_empty());
+    if has("DISPLAY") || has("WAYLAND_DISPLAY") {
+        Ok(())
+    } else {
+        Err(NO_DISPLAY.into())
+    }
+}
+
+#[cfg(not(feature = "gui"))]
+fn without_gui() -> CliError {
+    format!(
+        "this bipmirror was built without the `gui` feature; {}",
+        &NO_DISPLAY[NO_DISPLAY.find("run").unwrap_or(0)..]
+    )
+    .into()
+}

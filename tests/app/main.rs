@@ -1,1 +1,217 @@
-//! End-to-end tests of the app (placeholder).
+//! End-to-end tests of the app without a window or GPU: `MinimalPlugins` plus the mirror's core
+//! (capture → posture → timeline → robot tree), driven by synthetic frames.
+
+use bevy::prelude::*;
+use bevy::transform::TransformPlugin;
+use bip_capture::files::{Format, Recording};
+use bip_capture::plugin::FrameArrived;
+use bip_capture::synthetic::{Subject, SubjectConfig};
+use bip_model::plugin::{Robot, RobotFrame};
+use bip_model::{MarkerSet, Model};
+use bip_posture::plugin::PostureSolver;
+use bip_posture::{DimensionMode, Solver, SolverConfig};
+use bip_timeline::playhead::PlayheadCommand;
+use bip_timeline::plugin::{PlayheadMessage, SessionTimeline};
+use bipmirror::app::session::{
+    AppMode, Displayed, ParkedLive, ReplaySession, enter_replay, go_live,
+};
+use bipmirror::app::{MirrorCorePlugin, MirrorModel, MirrorRobot};
+use std::time::{Duration, Instant};
+
+struct Harness {
+    app: App,
+    subject: Subject,
+    next: u64,
+}
+
+fn harness() -> Harness {
+    let model = Model::bip2000();
+    let set = MarkerSet::report13(&model);
+    let cfg = SolverConfig {
+        dims: DimensionMode::Free,
+        ..SolverConfig::default()
+    };
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, TransformPlugin))
+        .add_plugins(MirrorCorePlugin {
+            model: MirrorModel {
+                model: model.clone(),
+                set: set.clone(),
+                cfg,
+            },
+        })
+        .insert_resource(PostureSolver(Solver::new(model.clone(), set, cfg)));
+    app.finish();
+    app.update();
+    let subject = Subject::new(
+        model,
+        SubjectConfig {
+            noise_std_m: 0.0,
+            ..SubjectConfig::default()
+        },
+    )
+    .expect("default subject");
+    Harness {
+        app,
+        subject,
+        next: 0,
+    }
+}
+
+impl Harness {
+    /// `n` new synthetic frames arrive, then one update.
+    fn arrive(&mut self, n: u64) {
+        for _ in 0..n {
+            let f = self.subject.frame(self.next);
+            self.next += 1;
+            self.app.world_mut().write_message(FrameArrived(f));
+        }
+        self.app.update();
+    }
+
+    fn command(&mut self, c: PlayheadCommand) {
+        self.app.world_mut().write_message(PlayheadMessage(c));
+    }
+
+    fn timeline_len(&self) -> usize {
+        self.app.world().resource::<SessionTimeline>().store.len()
+    }
+
+    fn shown(&self) -> &Displayed {
+        self.app.world().resource::<Displayed>()
+    }
+}
+
+#[test]
+fn robot_entities_match_the_model_fk_of_the_solved_posture() {
+    let mut h = harness();
+    h.arrive(5);
+    h.app.update(); // one more pass so that transforms of the last pose are propagated
+    let shown = h.shown();
+    assert_eq!(shown.index, Some(4));
+    assert!(shown.solved);
+    assert!(
+        shown.summary.residual_rms_m < 1e-3,
+        "residual {} m",
+        shown.summary.residual_rms_m
+    );
+    let q = shown.q;
+    let model = h.app.world().resource::<MirrorModel>().model.clone();
+    let mut data = model.new_data();
+    model.forward_kinematics(&mut data, &q);
+    let robot = h.app.world().resource::<MirrorRobot>().0;
+    assert_eq!(h.app.world().get::<Robot>(robot).map(|r| r.q), Some(q));
+    let world = h.app.world_mut();
+    let mut frames = world.query::<(&RobotFrame, &GlobalTransform)>();
+    let mut checked = 0;
+    for (f, g) in frames.iter(world) {
+        let o = data.frame_origin(f.frame);
+        let t = g.translation();
+        let err =
+            ((t.x as f64 - o.x).powi(2) + (t.y as f64 - o.y).powi(2) + (t.z as f64 - o.z).powi(2))
+                .sqrt();
+        assert!(
+            err < 1e-4,
+            "frame {} ({}) is {err} m off",
+            f.frame,
+            model.frame_name(f.frame)
+        );
+        let z = data.frame_rotation(f.frame).column(2);
+        let gz = g.rotation() * Vec3::Z;
+        assert!(
+            (gz.x as f64 - z[0]).abs() + (gz.y as f64 - z[1]).abs() + (gz.z as f64 - z[2]).abs()
+                < 1e-4
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, model.n_frames());
+    // The pelvis really is where the subject walks.
+    let truth = h.subject.truth(4);
+    assert!((q[15] - truth[15]).abs() < 1e-3 && (q[16] - truth[16]).abs() < 1e-3);
+}
+
+#[test]
+fn live_pause_buffer_keeps_growing_and_go_live_returns_to_the_head() {
+    let mut h = harness();
+    h.arrive(10);
+    assert_eq!(h.shown().index, Some(9));
+    h.command(PlayheadCommand::TogglePlayPause);
+    h.arrive(10);
+    for _ in 0..5 {
+        h.arrive(7);
+    }
+    assert_eq!(h.timeline_len(), 55);
+    assert_eq!(
+        h.shown().index,
+        Some(9),
+        "paused on the frame where the pause was pressed"
+    );
+    h.command(PlayheadCommand::StepBack);
+    h.arrive(1);
+    assert_eq!(h.shown().index, Some(8));
+    h.command(PlayheadCommand::Follow);
+    h.arrive(1);
+    assert_eq!(h.shown().index, Some(56));
+}
+
+#[test]
+fn seek_shows_the_frame_in_the_next_update() {
+    let mut h = harness();
+    h.arrive(30);
+    h.command(PlayheadCommand::Seek(12));
+    h.app.update();
+    let shown = h.shown();
+    assert_eq!(shown.index, Some(12));
+    let t = h.app.world().resource::<SessionTimeline>();
+    let mut q = [0.0; bip_model::NQ];
+    t.store.posture(12).expect("solved").q_into(&mut q);
+    assert_eq!(h.shown().q, q);
+    let robot = h.app.world().resource::<MirrorRobot>().0;
+    assert_eq!(h.app.world().get::<Robot>(robot).map(|r| r.q), Some(q));
+}
+
+#[test]
+fn replay_solves_in_the_background_while_live_is_parked() {
+    let mut h = harness();
+    h.arrive(20);
+    let mut other = Subject::new(
+        Model::bip2000(),
+        SubjectConfig {
+            speed_mps: 0.8,
+            ..SubjectConfig::default()
+        },
+    )
+    .expect("subject");
+    let frames: Vec<_> = (0..120).map(|i| other.frame(i)).collect();
+    let recording = Recording::new(other.labels(), other.rate_hz(), frames, Format::C3d);
+    enter_replay(h.app.world_mut(), "synthetic.c3d".into(), recording);
+    h.app.update();
+    assert_eq!(
+        *h.app.world().resource::<State<AppMode>>().get(),
+        AppMode::Replay
+    );
+    assert_eq!(h.timeline_len(), 120);
+    // Live frames keep arriving into the parked live timeline.
+    h.arrive(15);
+    assert_eq!(h.app.world().resource::<ParkedLive>().0.store.len(), 35);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while h.app.world().resource::<SessionTimeline>().store.solved() < 120 {
+        assert!(Instant::now() < deadline, "background solve did not finish");
+        std::thread::sleep(Duration::from_millis(5));
+        h.app.update();
+    }
+    assert!(h.app.world().resource::<ReplaySession>().error.is_none());
+    h.command(PlayheadCommand::Seek(100));
+    h.app.update();
+    assert_eq!(h.shown().index, Some(100));
+    assert!(h.shown().solved);
+    h.app.world_mut().commands().queue(go_live);
+    h.app.update();
+    h.app.update();
+    assert_eq!(
+        *h.app.world().resource::<State<AppMode>>().get(),
+        AppMode::Live
+    );
+    assert_eq!(h.timeline_len(), 35);
+    assert!(h.app.world().get_resource::<ReplaySession>().is_none());
+}

@@ -309,7 +309,7 @@ impl PlotPanel {
             .allow_scroll(false)
             .allow_boxed_zoom(false)
             .allow_double_click_reset(false)
-            .show(ui, |plot_ui| {
+            .show(ui, move |plot_ui| {
                 plot_ui.set_plot_bounds_x(t0..=t1);
                 for line in lines {
                     plot_ui.line(line);

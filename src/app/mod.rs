@@ -1,0 +1,173 @@
+//! The window: Bevy composition only. [`MirrorCorePlugin`] is the part without a renderer
+//! (sources, solver, timeline, robot tree; tested under `MinimalPlugins`);
+//! [`MirrorRenderPlugin`] adds the scene, markers, camera, HUD, timeline panel and screenshots.
+
+pub mod camera;
+pub mod hud;
+pub mod markers;
+pub mod save;
+pub mod scene;
+pub mod screenshot;
+pub mod session;
+
+use crate::pipeline::LivePipeline;
+use crate::pipeline::source::SourceSpec;
+use bevy::prelude::*;
+use bevy::state::app::StatesPlugin;
+use bip_capture::files::Recording;
+use bip_capture::plugin::CapturePlugin;
+use bip_model::plugin::{ModelPlugin, spawn_robot};
+use bip_model::{MarkerSet, Model};
+use bip_posture::SolverConfig;
+use bip_posture::plugin::{PosturePlugin, SolvedFeed};
+use bip_timeline::plugin::TimelinePlugin;
+use std::error::Error;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// What the window opens with.
+pub enum Launch {
+    /// A live source, solved by the pipeline's thread.
+    Live {
+        spec: SourceSpec,
+        model: Arc<Model>,
+        set: MarkerSet,
+        cfg: SolverConfig,
+    },
+    /// A recording, solved in the background.
+    Replay {
+        name: String,
+        recording: Recording,
+        model: Arc<Model>,
+        set: MarkerSet,
+        cfg: SolverConfig,
+    },
+}
+
+/// The model, marker set and solver settings of the session.
+#[derive(Resource, Clone)]
+pub struct MirrorModel {
+    pub model: Arc<Model>,
+    pub set: MarkerSet,
+    pub cfg: SolverConfig,
+}
+
+/// The running live pipeline (kept alive while the app runs).
+#[derive(Resource)]
+pub struct LiveHandle(pub LivePipeline);
+
+/// The robot entity showing the current posture.
+#[derive(Resource, Clone, Copy)]
+pub struct MirrorRobot(pub Entity);
+
+/// Everything but the renderer: capture, posture, timeline, robot tree and session logic.
+pub struct MirrorCorePlugin {
+    pub model: MirrorModel,
+}
+
+impl Plugin for MirrorCorePlugin {
+    fn build(&self, app: &mut App) {
+        if !app.is_plugin_added::<StatesPlugin>() {
+            app.add_plugins(StatesPlugin);
+        }
+        app.add_plugins((
+            CapturePlugin,
+            PosturePlugin,
+            TimelinePlugin,
+            ModelPlugin,
+            session::SessionPlugin,
+        ))
+        .insert_resource(self.model.clone())
+        .add_systems(PreStartup, spawn_mirror_robot);
+    }
+}
+
+fn spawn_mirror_robot(mut commands: Commands, model: Res<MirrorModel>) {
+    let robot = spawn_robot(&mut commands, model.model.clone());
+    commands.insert_resource(MirrorRobot(robot));
+}
+
+/// Save a screenshot after this many frames, then exit.
+#[derive(Clone, Debug)]
+pub struct ScreenshotPlan {
+    pub path: PathBuf,
+    pub frames: u32,
+}
+
+/// The window, scene, HUD and timeline panel.
+pub struct MirrorRenderPlugin {
+    pub screenshot: Option<ScreenshotPlan>,
+}
+
+impl Plugin for MirrorRenderPlugin {
+    fn build(&self, app: &mut App) {
+        app.add_plugins(DefaultPlugins.set(WindowPlugin {
+            primary_window: Some(Window {
+                title: "bipmirror".into(),
+                resolution: bevy::window::WindowResolution::new(1280, 800),
+                ..default()
+            }),
+            ..default()
+        }))
+        .add_plugins(bevy_egui::EguiPlugin::default())
+        .add_plugins((
+            scene::ScenePlugin,
+            markers::MarkersPlugin,
+            camera::OrbitCameraPlugin,
+            hud::HudPlugin,
+        ));
+        if let Some(plan) = &self.screenshot {
+            app.add_plugins(screenshot::ScreenshotPlugin {
+                path: plan.path.clone(),
+                frames: plan.frames,
+            });
+        }
+    }
+}
+
+/// Opens the window on `launch` and runs until it is closed.
+pub fn run(launch: Launch, screenshot: Option<ScreenshotPlan>) -> Result<(), Box<dyn Error>> {
+    let mut app = App::new();
+    match launch {
+        Launch::Live {
+            spec,
+            model,
+            set,
+            cfg,
+        } => {
+            let pipeline = LivePipeline::start(spec, model.clone(), set.clone(), cfg)?;
+            app.add_plugins(MirrorRenderPlugin { screenshot })
+                .add_plugins(MirrorCorePlugin {
+                    model: MirrorModel { model, set, cfg },
+                })
+                .insert_resource(SolvedFeed {
+                    rx: pipeline.solved.clone(),
+                })
+                .insert_resource(LiveHandle(pipeline));
+        }
+        Launch::Replay {
+            name,
+            recording,
+            model,
+            set,
+            cfg,
+        } => {
+            app.add_plugins(MirrorRenderPlugin { screenshot })
+                .add_plugins(MirrorCorePlugin {
+                    model: MirrorModel { model, set, cfg },
+                })
+                .add_systems(Startup, {
+                    let mut pending = Some((name, recording));
+                    move |world: &mut World| {
+                        if let Some((name, recording)) = pending.take() {
+                            session::enter_replay(world, name, recording);
+                        }
+                    }
+                });
+        }
+    }
+    match app.run() {
+        AppExit::Success => Ok(()),
+        AppExit::Error(code) => Err(format!("the window exited with code {code}").into()),
+    }
+}
