@@ -7,7 +7,9 @@ use nalgebra::Point3;
 use std::sync::Arc;
 
 /// Status flags of one captured frame (bit set).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
 pub struct FrameFlags(pub u32);
 
 impl FrameFlags {
@@ -45,7 +47,13 @@ pub struct MarkerFrame {
 impl MarkerFrame {
     /// A frame with every marker missing.
     pub fn empty(labels: Arc<[String]>, time: f64, frame_no: u64) -> Self {
-        MarkerFrame { time, frame_no, markers: vec![None; labels.len()], labels, flags: FrameFlags::default() }
+        MarkerFrame {
+            time,
+            frame_no,
+            markers: vec![None; labels.len()],
+            labels,
+            flags: FrameFlags::default(),
+        }
     }
 
     /// Number of markers present in this frame.
@@ -57,11 +65,11 @@ impl MarkerFrame {
     pub fn sanitize(&mut self) {
         let mut bad = false;
         for m in &mut self.markers {
-            if let Some(p) = m {
-                if !p.coords.iter().all(|v| v.is_finite()) {
-                    *m = None;
-                    bad = true;
-                }
+            if let Some(p) = m
+                && !p.coords.iter().all(|v| v.is_finite())
+            {
+                *m = None;
+                bad = true;
             }
         }
         if bad {

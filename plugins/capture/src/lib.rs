@@ -14,9 +14,9 @@
 pub mod files;
 pub mod frame;
 pub mod ndi;
-pub mod recorder;
-pub mod synthetic;
 #[cfg(feature = "bevy")]
 pub mod plugin;
+pub mod recorder;
+pub mod synthetic;
 
 pub use frame::{FrameFlags, MarkerFrame};

@@ -145,6 +145,7 @@ fn main() {
     let (mut execs, mut ok, mut found) = (0u64, 0u64, 0u64);
     let (mut slowest, mut worst_ratio) = (Duration::ZERO, 0.0f64);
     let mut last_report = Instant::now();
+    let (mut slowest_input, mut worst_input) = (Vec::new(), Vec::new());
     while start.elapsed() < budget {
         let base = &corpus[rand::Rng::random_range(&mut rng, 0..corpus.len())];
         let mut input = base.clone();
@@ -156,8 +157,16 @@ fn main() {
         let took = t.elapsed();
         let used = PEAK.load(Ordering::Relaxed).saturating_sub(live_before);
         execs += 1;
-        slowest = slowest.max(took);
-        worst_ratio = worst_ratio.max(used as f64 / allocation_bound(input.len()) as f64);
+        // The slowest and the most allocating inputs are kept for study (not findings).
+        if took > slowest {
+            slowest = took;
+            slowest_input = input.clone();
+        }
+        let ratio = used as f64 / allocation_bound(input.len()) as f64;
+        if ratio > worst_ratio {
+            worst_ratio = ratio;
+            worst_input = input.clone();
+        }
         let problem = match result {
             Err(_) => Some("panic"),
             Ok(_) if took > Duration::from_secs(2) => Some("slow"),
@@ -196,6 +205,10 @@ fn main() {
         LARGEST.load(Ordering::Relaxed),
         corpus.len()
     );
+    let _ = std::fs::create_dir_all(findings);
+    let name = |kind: &str| findings.join(format!("{format:?}-{kind}-{seed}.bin").to_lowercase());
+    let _ = std::fs::write(name("slowest"), &slowest_input);
+    let _ = std::fs::write(name("peak"), &worst_input);
     if found > 0 {
         std::process::exit(1);
     }

@@ -276,7 +276,11 @@ fn every_sample_reads_or_fails_cleanly() {
     // odd files (Dance.c3d, BKIN, phasespace, MIPS) read.
     let names: Vec<&str> = failed.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(names, ["bad_parameter_section.c3d"]);
-    assert!(failed[0].1.contains("bad parameter section at byte"), "{}", failed[0].1);
+    assert!(
+        failed[0].1.contains("bad parameter section at byte"),
+        "{}",
+        failed[0].1
+    );
 }
 
 #[test]

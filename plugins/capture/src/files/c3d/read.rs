@@ -244,7 +244,8 @@ fn analog(
     warnings: &mut Vec<String>,
 ) -> Option<Analog> {
     let per_frame = h.analog_per_frame as usize;
-    if h.analog_words == 0 || per_frame == 0 {
+    // No frame, no samples: channel metadata alone (up to 65535 channels) is not kept.
+    if h.analog_words == 0 || per_frame == 0 || raw.is_empty() {
         return None;
     }
     let channels = h.analog_words as usize / per_frame;
