@@ -3,6 +3,7 @@
 //! [`MirrorRenderPlugin`] adds the scene, markers, camera, HUD, timeline panel and screenshots.
 
 pub mod camera;
+pub mod gpu;
 pub mod hud;
 pub mod markers;
 pub mod save;

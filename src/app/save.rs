@@ -1,16 +1,29 @@
 //! Saving the session on screen: the raw markers as C3D, the solved motion as an OpenSim-style
-//! `.mot` (rotations in degrees, lengths in metres), and the settings as JSON next to them.
+//! `.mot` (rotations in degrees, lengths in metres), and the settings as JSON next to them; and
+//! opening such a session again (`bipmirror view SESSION.json`).
 
 use super::MirrorModel;
 use bevy::prelude::World;
 use bip_capture::MarkerFrame;
 use bip_capture::files::{Format, Recording};
-use bip_model::{Model, NQ};
+use bip_model::{MarkerSet, Model, NQ};
+use bip_posture::SolverConfig;
 use bip_timeline::Timeline;
 use bip_timeline::plugin::SessionTimeline;
 use std::error::Error;
 use std::fmt::Write as _;
 use std::path::Path;
+
+/// The settings file of a saved session: what [`save_session`] writes and [`open_session`] reads.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SessionSettings {
+    marker_set: String,
+    labels: Vec<String>,
+    rate_hz: f64,
+    frames: usize,
+    solved: usize,
+    solver: SolverConfig,
+}
 
 /// Coordinates that are lengths (pelvis translation q16..q18, dimensions q22..q25).
 fn is_length(i: usize) -> bool {
@@ -32,14 +45,14 @@ pub fn save_session(world: &mut World, base: &Path) -> Result<String, Box<dyn Er
         motion_text(timeline, &model.model, &base.display().to_string()),
     )?;
     let json = base.with_extension("json");
-    let settings = serde_json::json!({
-        "marker_set": model.set.name(),
-        "labels": &*recording.labels,
-        "rate_hz": recording.rate_hz,
-        "frames": recording.frames.len(),
-        "solved": timeline.store.solved(),
-        "solver": model.cfg,
-    });
+    let settings = SessionSettings {
+        marker_set: model.set.name().to_string(),
+        labels: recording.labels.to_vec(),
+        rate_hz: recording.rate_hz,
+        frames: recording.frames.len(),
+        solved: timeline.store.solved(),
+        solver: model.cfg,
+    };
     std::fs::write(&json, serde_json::to_string_pretty(&settings)?)?;
     Ok(format!(
         "saved {} frames to {}, {}, {}",
@@ -93,4 +106,45 @@ pub fn motion_text(t: &Timeline, model: &Model, name: &str) -> String {
         s.push('\n');
     }
     s
+}
+
+/// Whether `path` names a saved session (the `.json` of the three files).
+pub fn is_session(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+}
+
+/// Opens a saved session: the `.c3d` beside the `.json`, with the saved marker set and solver
+/// settings (solved again on opening; the solver is deterministic, so this gives the `.mot`).
+pub fn open_session(
+    path: &Path,
+    model: &Model,
+) -> Result<(Recording, MarkerSet, SolverConfig), Box<dyn Error>> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let saved: SessionSettings = serde_json::from_str(&text)
+        .map_err(|e| format!("{}: not a saved session: {e}", path.display()))?;
+    let set = match saved.marker_set.as_str() {
+        "report13" => MarkerSet::report13(model),
+        "all19" => MarkerSet::all19(model),
+        other => {
+            return Err(format!(
+                "{}: the session used the marker set `{other}`: open its .c3d with \
+                 `bipmirror view FILE.c3d --markers SET.ron`",
+                path.display()
+            )
+            .into());
+        }
+    };
+    saved.solver.validate()?;
+    let recording = bip_capture::files::read(&path.with_extension("c3d"), &Default::default())?;
+    if recording.frames.len() != saved.frames {
+        return Err(format!(
+            "{}: the session has {} frames, its .c3d {}",
+            path.display(),
+            saved.frames,
+            recording.frames.len()
+        )
+        .into());
+    }
+    Ok((recording, set, saved.solver))
 }

@@ -157,7 +157,7 @@ pub struct LiveArgs {
 
 #[derive(clap::Args, Clone, Debug)]
 pub struct ViewArgs {
-    /// A recording: C3D, TRC or CSV.
+    /// A recording (C3D, TRC or CSV) or a saved session (its `.json`).
     pub file: PathBuf,
     #[command(flatten)]
     pub solve: SolveOptions,
@@ -165,73 +165,74 @@ pub struct ViewArgs {
     pub screenshot: ScreenshotArgs,
 }
 
-const NO_DISPLAY: &str = "no display found (DISPLAY and WAYLAND_DISPLAY are unset): \
-    run the same pipeline without a window with `bipmirror run --headless --seconds 10`";
+/// Where to go when there is no window to open.
+const HEADLESS_HINT: &str =
+    "run the same pipeline without a window with `bipmirror run --headless --seconds 10`";
 
 pub fn live(a: LiveArgs) -> CliResult {
     #[cfg(feature = "gui")]
-    {
-        check_display()?;
+    return window(&a.screenshot, || {
         let (spec, model, set, cfg) = a.source.resolve()?;
-        crate::app::run(
-            crate::app::Launch::Live {
-                spec,
-                model,
-                set,
-                cfg,
-            },
-            a.screenshot.plan(),
-        )
-    }
+        Ok(crate::app::Launch::Live {
+            spec,
+            model,
+            set,
+            cfg,
+        })
+    });
     #[cfg(not(feature = "gui"))]
-    {
-        let _ = a;
-        Err(without_gui())
-    }
+    without_gui(a)
 }
 
 pub fn view(a: ViewArgs) -> CliResult {
     #[cfg(feature = "gui")]
-    {
-        check_display()?;
-        let recording = bip_capture::files::read(&a.file, &Default::default())?;
+    return window(&a.screenshot, || {
         let model = Model::bip2000();
-        let set = a.solve.marker_set(&model)?;
-        let cfg = a.solve.solver_config()?;
-        let name = a.file.display().to_string();
-        crate::app::run(
-            crate::app::Launch::Replay {
-                name,
-                recording,
-                model,
-                set,
-                cfg,
-            },
-            a.screenshot.plan(),
-        )
-    }
+        let (recording, set, cfg) = if crate::app::save::is_session(&a.file) {
+            crate::app::save::open_session(&a.file, &model)?
+        } else {
+            let recording = bip_capture::files::read(&a.file, &Default::default())?;
+            let set = a.solve.marker_set(&model)?;
+            (recording, set, a.solve.solver_config()?)
+        };
+        Ok(crate::app::Launch::Replay {
+            name: a.file.display().to_string(),
+            recording,
+            model,
+            set,
+            cfg,
+        })
+    });
     #[cfg(not(feature = "gui"))]
-    {
-        let _ = a;
-        Err(without_gui())
-    }
+    without_gui(a)
 }
 
+/// Opens the window on what `launch` prepares, once a display and an adapter are known.
+#[cfg(feature = "gui")]
+fn window(
+    screenshot: &ScreenshotArgs,
+    launch: impl FnOnce() -> Result<crate::app::Launch, CliError>,
+) -> CliResult {
+    check_display()?;
+    crate::app::run(launch()?, screenshot.plan())
+}
+
+/// A display and a graphics adapter, or the one line that says which is missing.
 #[cfg(feature = "gui")]
 fn check_display() -> CliResult {
     let has = |v: &str| std::env::var_os(v).is_some_and(|s| !s.is_empty());
-    if has("DISPLAY") || has("WAYLAND_DISPLAY") {
-        Ok(())
-    } else {
-        Err(NO_DISPLAY.into())
+    if !(has("DISPLAY") || has("WAYLAND_DISPLAY")) {
+        return Err(format!(
+            "no display found (DISPLAY and WAYLAND_DISPLAY are unset): {HEADLESS_HINT}"
+        )
+        .into());
     }
+    crate::app::gpu::check_adapter()
+        .map(|adapter| eprintln!("bipmirror: rendering on {adapter}"))
+        .map_err(|why| format!("{why}: {HEADLESS_HINT}").into())
 }
 
 #[cfg(not(feature = "gui"))]
-fn without_gui() -> CliError {
-    format!(
-        "this bipmirror was built without the `gui` feature; {}",
-        &NO_DISPLAY[NO_DISPLAY.find("run").unwrap_or(0)..]
-    )
-    .into()
+fn without_gui<A>(_: A) -> CliResult {
+    Err(format!("this bipmirror was built without the `gui` feature; {HEADLESS_HINT}").into())
 }

@@ -109,22 +109,11 @@ impl Source {
             SourceSpec::Synthetic(cfg) => {
                 let subject = Subject::new(model, cfg)?;
                 let rate_hz = subject.rate_hz();
-                let (tx, rx) = bounded(QUEUE);
-                let stop = Arc::new(AtomicBool::new(false));
-                let counters = Arc::new(SourceCounters::default());
-                let (s, c) = (stop.clone(), counters.clone());
-                let thread = std::thread::Builder::new()
-                    .name("synthetic-subject".into())
-                    .spawn(move || pace_subject(subject, tx, &s, &c))?;
-                Ok(Source {
-                    name: "synthetic subject (direct)".into(),
+                Source::spawn(
+                    "synthetic subject (direct)".into(),
                     rate_hz,
-                    rx,
-                    counters,
-                    stop,
-                    thread: Some(thread),
-                    emulator: None,
-                })
+                    move |tx, s, c| pace_subject(subject, tx, s, c),
+                )
             }
         }
     }
@@ -133,13 +122,24 @@ impl Source {
     /// over and keeps the driver's counters.
     fn from_tracker(name: String, tracker: Tracker) -> Result<Source, SourceError> {
         let rate_hz = tracker.rate_hz();
+        Source::spawn(name, rate_hz, move |tx, s, c| {
+            forward_tracker(tracker, tx, s, c)
+        })
+    }
+
+    /// A source whose frames `produce` sends from its own thread until told to stop.
+    fn spawn(
+        name: String,
+        rate_hz: f64,
+        produce: impl FnOnce(Sender<Arrival>, &AtomicBool, &SourceCounters) + Send + 'static,
+    ) -> Result<Source, SourceError> {
         let (tx, rx) = bounded(QUEUE);
         let stop = Arc::new(AtomicBool::new(false));
         let counters = Arc::new(SourceCounters::default());
         let (s, c) = (stop.clone(), counters.clone());
         let thread = std::thread::Builder::new()
-            .name("tracker-frames".into())
-            .spawn(move || forward_tracker(tracker, tx, &s, &c))?;
+            .name(format!("source: {name}"))
+            .spawn(move || produce(tx, &s, &c))?;
         Ok(Source {
             name,
             rate_hz,

@@ -12,6 +12,7 @@ use bip_posture::plugin::PostureSolver;
 use bip_posture::{DimensionMode, Solver, SolverConfig};
 use bip_timeline::playhead::PlayheadCommand;
 use bip_timeline::plugin::{PlayheadMessage, SessionTimeline};
+use bipmirror::app::save::{open_session, save_session};
 use bipmirror::app::session::{
     AppMode, Displayed, ParkedLive, ReplaySession, enter_replay, go_live,
 };
@@ -214,4 +215,44 @@ fn replay_solves_in_the_background_while_live_is_parked() {
     );
     assert_eq!(h.timeline_len(), 35);
     assert!(h.app.world().get_resource::<ReplaySession>().is_none());
+}
+
+#[test]
+fn a_saved_session_opens_again_with_its_frames_and_settings() {
+    let mut h = harness();
+    h.arrive(40);
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let base = dir.path().join("walk");
+    save_session(h.app.world_mut(), &base).expect("session saved");
+    let mot = std::fs::read_to_string(base.with_extension("mot")).expect(".mot written");
+    assert!(mot.contains("nRows=40"), "{}", &mot[..200.min(mot.len())]);
+    assert_eq!(
+        mot.lines()
+            .filter(|l| l.starts_with(char::is_numeric))
+            .count(),
+        40
+    );
+
+    let model = Model::bip2000();
+    let (recording, set, cfg) =
+        open_session(&base.with_extension("json"), &model).expect("session opened");
+    assert_eq!(recording.frames.len(), 40);
+    assert_eq!(set.name(), "report13");
+    assert_eq!(cfg, h.app.world().resource::<MirrorModel>().cfg);
+    let t = h.app.world().resource::<SessionTimeline>();
+    for (i, f) in recording.frames.iter().enumerate() {
+        let raw = t.store.raw(i).expect("stored frame");
+        for (m, p) in f.markers.iter().enumerate() {
+            let (a, b) = (
+                p.expect("visible marker"),
+                raw.marker(m).expect("stored marker"),
+            );
+            assert!((a - b).norm() < 1e-5, "frame {i} marker {m}: {a} vs {b}");
+        }
+    }
+
+    // A session whose recording does not match its settings is refused, not opened.
+    std::fs::copy(base.with_extension("json"), dir.path().join("other.json")).expect("copy");
+    let err = open_session(&dir.path().join("other.json"), &model).expect_err("no other.c3d");
+    assert!(err.to_string().contains("other.c3d"), "{err}");
 }
