@@ -3,7 +3,7 @@
 //! events), and conversion between C3D, TRC and CSV by extension.
 
 use super::CliResult;
-use bip_capture::files::{self, Axis, LengthUnit, ReadOptions, Recording, WriteOptions};
+use bip_capture::files::{self, Axis, LengthUnit, ReadOptions, WriteOptions};
 use bip_capture::recorder::{self, RecordingSummary};
 use std::path::PathBuf;
 
@@ -92,6 +92,12 @@ fn print_summary(s: &RecordingSummary) {
         s.gap_frames,
         s.c3d.display()
     );
+    if s.unfilled_gap_frames > 0 {
+        println!(
+            "warning: {} lost frames not filled (a gap over a minute, or too many to fill)",
+            s.unfilled_gap_frames
+        );
+    }
     println!(
         "journal tail: {:?} ({} bytes after the last good record dropped)",
         s.tail, s.dropped_bytes

@@ -89,6 +89,9 @@ pub struct RecordingSummary {
     pub missing: u64,
     /// Empty frames inserted where device frame numbers jumped (lost frames).
     pub gap_frames: u64,
+    /// Lost frames not filled (a gap over a minute, or beyond the fill budget of one marker
+    /// slot per journal byte): the frames after such a gap follow on directly.
+    pub unfilled_gap_frames: u64,
     /// How the journal ended.
     pub tail: Tail,
     /// Journal bytes after the last good record (dropped).
@@ -281,9 +284,12 @@ fn parse_journal(
     let max = journal::max_frame_payload(labels.len()).min(file_cap);
     let mut good_bytes = 8 + 8 + journal::header_payload(&labels, rate_hz).len() as u64;
     let mut frames: Vec<MarkerFrame> = Vec::new();
-    let mut gap_frames = 0u64;
-    // Lost device frames are filled with empty ones, up to a minute's worth per gap.
+    let (mut gap_frames, mut unfilled_gap_frames) = (0u64, 0u64);
+    // Lost device frames are filled with empty ones: up to a minute's worth per gap, and in all
+    // no more marker slots than the journal has bytes, so a crafted frame number or rate never
+    // becomes a large allocation. Lost frames beyond that are counted, not filled.
     let max_gap = (60.0 * rate_hz).ceil() as u64;
+    let mut fill_budget = total / labels.len().max(1) as u64;
     let tail = loop {
         match journal::next_record(&mut r, max).map_err(read_err)? {
             journal::Next::End(t) => break t,
@@ -292,13 +298,16 @@ fn parse_journal(
                     break Tail::Corrupt;
                 };
                 if let Some((last_no, last_time)) = frames.last().map(|l| (l.frame_no, l.time)) {
-                    let gap = f.frame_no.saturating_sub(last_no + 1);
-                    if gap > 0 && gap <= max_gap {
+                    let gap = f.frame_no.saturating_sub(last_no.saturating_add(1));
+                    if gap > 0 && gap <= max_gap.min(fill_budget) {
                         for k in 1..=gap {
                             let t = last_time + k as f64 / rate_hz;
                             frames.push(MarkerFrame::empty(labels.clone(), t, last_no + k));
                         }
                         gap_frames += gap;
+                        fill_budget -= gap;
+                    } else {
+                        unfilled_gap_frames = unfilled_gap_frames.saturating_add(gap);
                     }
                 }
                 good_bytes += 8 + p.len() as u64;
@@ -316,6 +325,7 @@ fn parse_journal(
         duration_s: rec.frames.len() as f64 / rate_hz,
         missing,
         gap_frames,
+        unfilled_gap_frames,
         tail,
         dropped_bytes: total.saturating_sub(good_bytes),
     };

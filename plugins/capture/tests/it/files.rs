@@ -913,6 +913,48 @@ fn recorder_finish_writes_c3d_and_fills_frame_gaps() {
     );
 }
 
+/// Frame numbers are CRC-protected but not trusted: a journal whose numbers jump by 10^12 (at a
+/// claimed 1 GHz) or sit at `u64::MAX` reads at once, without filling the jump.
+#[test]
+fn crafted_frame_number_jumps_are_not_filled() {
+    let dir = tempfile::tempdir().unwrap();
+    let labels = child_labels();
+    let journal = dir.path().join("j.bipj");
+    let mut rec = Recorder::create(&journal, labels.clone(), 1e9).unwrap();
+    for i in [
+        0,
+        1_000_000_000_000,
+        1_000_000_000_003,
+        u64::MAX,
+        u64::MAX,
+        7,
+    ] {
+        let mut f = MarkerFrame::empty(labels.clone(), 0.0, i);
+        f.markers[1] = Some(Point3::new(0.5, 1.0, -0.25));
+        rec.push(&f).unwrap();
+    }
+    drop(rec);
+    let (back, summary) = recorder::read_journal(&journal).unwrap();
+    let budget = std::fs::metadata(&journal).unwrap().len() / labels.len() as u64;
+    assert!(summary.gap_frames <= budget, "{summary:?}");
+    assert_eq!(back.frames.len() as u64, 6 + summary.gap_frames);
+    assert_eq!(
+        summary.gap_frames + summary.unfilled_gap_frames,
+        1_000_000_000_000 - 1 + 2 + (u64::MAX - 1_000_000_000_003 - 1)
+    );
+    // The two-frame gap within the budget is filled as before, and the whole converts to C3D.
+    assert_eq!(summary.gap_frames, 2);
+    let c3d = dir.path().join("j.c3d");
+    assert_eq!(recorder::recover(&journal, &c3d).unwrap().frames, 8);
+    assert_eq!(
+        files::read(&c3d, &ReadOptions::default())
+            .unwrap()
+            .frames
+            .len(),
+        8
+    );
+}
+
 #[test]
 fn recover_stops_cleanly_at_a_corrupt_record() {
     let dir = tempfile::tempdir().unwrap();
