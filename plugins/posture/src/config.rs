@@ -48,6 +48,14 @@ pub struct SolverConfig {
     pub velocity_decay_s: f64,
     /// A time gap larger than this since the last solved frame restarts cold [s].
     pub max_gap_s: f64,
+    /// Span of the history of fully observed postures searched by the motion matching of
+    /// unobserved directions ([`crate::history`]); a few gait cycles [s].
+    pub history_s: f64,
+    /// One posture is kept in that history every this long [s].
+    pub history_step_s: f64,
+    /// A matched past posture is used only if its observed angles are within this RMS of the
+    /// prediction [rad]; otherwise the prior holds the last fully observed posture.
+    pub match_tolerance_rad: f64,
     /// In `Calibrated` mode, also estimate the local offsets of user markers (markers that are
     /// not model tags).
     pub calibrate_offsets: bool,
@@ -69,6 +77,9 @@ impl Default for SolverConfig {
             null_component_threshold: 0.25,
             velocity_decay_s: 0.05,
             max_gap_s: 0.5,
+            history_s: 3.0,
+            history_step_s: 0.01,
+            match_tolerance_rad: 0.05,
             calibrate_offsets: false,
         }
     }
@@ -113,6 +124,18 @@ impl SolverConfig {
         positive("null_component_threshold", self.null_component_threshold)?;
         positive("velocity_decay_s", self.velocity_decay_s)?;
         positive("max_gap_s", self.max_gap_s)?;
+        positive("history_s", self.history_s)?;
+        positive("history_step_s", self.history_step_s)?;
+        positive("match_tolerance_rad", self.match_tolerance_rad)?;
+        if self.history_s / self.history_step_s > 1e5 {
+            return Err(SolverError::InvalidConfig {
+                field: "history_step_s",
+                reason: format!(
+                    "{} s over {} s would keep more than 100 000 postures",
+                    self.history_step_s, self.history_s
+                ),
+            });
+        }
         if self.max_iterations == 0 {
             return Err(SolverError::InvalidConfig {
                 field: "max_iterations",

@@ -10,6 +10,13 @@
 //! Gauss-Newton near the solution), and unknowns that are not estimated have δ = 0. A step is
 //! kept only if it lowers the cost; otherwise μ grows and the subproblem is solved again. Pelvis
 //! rotations have no bounds and are wrapped. All buffers are sized once: no allocation.
+//!
+//! A solve that stops with some unknown at a bound and the markers not fitted to the tolerance
+//! is checked once more: if the Gauss-Newton step without bounds would lower the cost by more
+//! than [`BLOCKED_FRACTION`] of it, the bounds stop the fit, not its convergence (a minimum of
+//! the bounded problem, typically the wrong one a cold start falls into: a foot or a knee
+//! flipped against its limit with millimetres of residual). Such a solve is reported
+//! `bound_blocked` and not converged.
 
 use nalgebra::{Point3, SMatrix, SVector};
 
@@ -53,6 +60,8 @@ pub struct Outcome {
     pub markers_used: u32,
     /// Some bounded unknown ends at one of its bounds.
     pub at_limit: bool,
+    /// The bounds block a significant decrease of the cost (then `converged` is false).
+    pub bound_blocked: bool,
 }
 
 /// Linearisation of T(q) at one q: the model workspace, positions and Jacobian.
@@ -109,6 +118,9 @@ pub struct GaussNewton {
 /// Damping factor of the first rejected step, and the largest before giving up.
 const MU_START: f64 = 1e-4;
 const MU_MAX: f64 = 1e8;
+/// A solve at a bound is blocked when the step without bounds would lower the cost by more than
+/// this fraction of it.
+pub const BLOCKED_FRACTION: f64 = 0.01;
 
 impl GaussNewton {
     /// A workspace for `n_points` markers of `model`.
@@ -219,12 +231,45 @@ impl GaussNewton {
         if outcome.iterations == 0 {
             self.build_normal(obs, settings.free);
         }
-        outcome.converged = converged;
         outcome.at_limit = (0..NQ).any(|i| {
             let b = settings.bounds[i];
             settings.free[i] && !is_rotation(i) && (q[i] <= b.lo || q[i] >= b.hi)
         });
+        outcome.bound_blocked = converged
+            && outcome.at_limit
+            && outcome.residual_max_m > settings.tolerance_m
+            && self.blocked_by_bounds(obs, prior, settings, q);
+        outcome.converged = converged && !outcome.bound_blocked;
         outcome
+    }
+
+    /// Whether the Gauss-Newton step from `q` without bounds would lower the cost by more than
+    /// [`BLOCKED_FRACTION`] of it (after a solve: `current` is the linearisation at `q`).
+    fn blocked_by_bounds(
+        &mut self,
+        obs: &Observations,
+        prior: Option<&Prior>,
+        settings: &Settings,
+        q: &Q,
+    ) -> bool {
+        self.build_normal(obs, settings.free);
+        self.build_subproblem(obs, prior, settings, q, 0.0);
+        for i in 0..NQ {
+            if settings.free[i] {
+                self.lo[i] = f64::NEG_INFINITY;
+                self.hi[i] = f64::INFINITY;
+            }
+        }
+        let mut step = SVector::<f64, NQ>::zeros();
+        if self
+            .qp
+            .solve(&self.h, &self.g, &self.lo, &self.hi, &mut step)
+            .is_err()
+        {
+            return false;
+        }
+        let decrease = -(self.g.dot(&step) + 0.5 * step.dot(&(self.h * step)));
+        decrease > BLOCKED_FRACTION * self.current.cost
     }
 
     /// Residual statistics at the current linearisation; returns the largest residual.

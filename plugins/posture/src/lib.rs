@@ -6,8 +6,10 @@
 //! program ([`qp`], the report's `qld`) with the rows of occluded markers removed; pelvis
 //! rotations are unbounded and wrapped. Frames are warm-started from a constant-acceleration
 //! prediction (one Gauss-Newton step per frame on smooth motion at 600 Hz). Every frame reports its observability (rank of the marker Jacobian, smallest
-//! singular values, the DOFs it cannot see); unobserved directions are held near the prediction
-//! by a prior and flagged. Body dimensions are either estimated every frame or calibrated once
+//! singular values, the DOFs it cannot see); unobserved directions are held by a prior and
+//! flagged. The prior's target comes from motion matching ([`history`]): the recent fully
+//! observed posture whose observed angles best match the prediction (in walking, the same phase
+//! one cycle earlier), or, without one, the last fully observed posture. Body dimensions are either estimated every frame or calibrated once
 //! over a window of frames. After a warm-up the per-frame path allocates nothing.
 //!
 //! ```
@@ -39,6 +41,7 @@ pub mod calibration;
 pub mod cold_start;
 pub mod config;
 pub mod gauss_newton;
+pub mod history;
 pub mod observability;
 #[cfg(feature = "bevy")]
 pub mod plugin;

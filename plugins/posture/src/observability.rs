@@ -39,6 +39,9 @@ pub struct Analysis {
 pub struct Observability {
     scratch: SMatrix<f64, NQ, NQ>,
     projector: SMatrix<f64, NQ, NQ>,
+    /// Orthonormal basis of the unobserved directions of the last analysis (the first
+    /// `null_directions` columns).
+    null_basis: SMatrix<f64, NQ, NQ>,
     /// Eigenvectors of the smallest eigenvalues at the last analysis (warm start): the
     /// reported ones and a guard vector, so the third converges at the rate λ3/λ5.
     basis: SMatrix<f64, NQ, BLOCK>,
@@ -63,6 +66,7 @@ impl Observability {
         Observability {
             scratch: SMatrix::zeros(),
             projector: SMatrix::zeros(),
+            null_basis: SMatrix::zeros(),
             basis: SMatrix::zeros(),
             basis_valid: false,
         }
@@ -77,6 +81,12 @@ impl Observability {
     /// zero when every direction was observed.
     pub fn projector(&self) -> &SMatrix<f64, NQ, NQ> {
         &self.projector
+    }
+
+    /// Orthonormal basis of the unobserved directions of the last analysis: its first
+    /// `null_directions` columns span [`Observability::projector`].
+    pub fn null_basis(&self) -> &SMatrix<f64, NQ, NQ> {
+        &self.null_basis
     }
 
     /// Analyses the symmetric normal matrix `jtj` (full or lower triangle) over the unknowns
@@ -193,6 +203,7 @@ impl Observability {
         for k in 0..out.null_directions as usize {
             let v = decomposition.eigenvectors.column(order[k]);
             self.projector += v * v.transpose();
+            self.null_basis.set_column(k, &v);
             for i in 0..NQ {
                 if free[i] && v[i].abs() >= cfg.null_component_threshold {
                     out.null_dofs |= 1 << i;
@@ -243,6 +254,9 @@ mod tests {
         assert!((a.smallest_singular[2] - 1.0).abs() < 1e-12);
         let p = obs.projector();
         assert!((p[(0, 0)] - 1.0).abs() < 1e-12 && (p[(1, 2)] + 0.5).abs() < 1e-12);
+        // The basis of those directions spans the projector.
+        let v = obs.null_basis().fixed_columns::<2>(0);
+        assert!((v * v.transpose() - p).amax() < 1e-12);
         // Fixing q1 removes it from the unknowns and from the null space.
         let mut free = all;
         free[0] = false;

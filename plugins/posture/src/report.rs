@@ -20,7 +20,8 @@ impl PostureFlags {
     pub const PRIOR_APPLIED: u32 = 1 << 1;
     /// Too few markers: the posture is the prediction, not a fit.
     pub const HELD_PREDICTION: u32 = 1 << 2;
-    /// The iterations stopped before the convergence test passed.
+    /// The iterations stopped before the convergence test passed, or stopped against a bound
+    /// that blocks the fit ([`PostureFlags::BOUND_BLOCKED`]).
     pub const NOT_CONVERGED: u32 = 1 << 3;
     /// Started from standing (first frame, after a reset or a long gap).
     pub const COLD_START: u32 = 1 << 4;
@@ -35,6 +36,13 @@ impl PostureFlags {
     pub const LABEL_MISMATCH: u32 = 1 << 8;
     /// At least one bounded DOF ended at its limit.
     pub const AT_LIMIT: u32 = 1 << 9;
+    /// The iteration stopped against a bound that blocks a further decrease of the cost: a
+    /// minimum of the bounded problem that does not fit the markers as well as the free
+    /// problem would (typically a local minimum of a cold start); counted as not converged.
+    pub const BOUND_BLOCKED: u32 = 1 << 10;
+    /// The prior's target along the unobserved directions came from motion matching (a past
+    /// posture of the history), not from the last fully observed posture.
+    pub const MOTION_MATCHED: u32 = 1 << 11;
 
     pub fn contains(self, bit: u32) -> bool {
         self.0 & bit != 0
@@ -60,6 +68,8 @@ impl PostureFlags {
 pub struct SolveReport {
     /// Gauss-Newton iterations (rejected damped steps included).
     pub iterations: u32,
+    /// The convergence test passed and no bound blocks a further decrease of the cost (a solve
+    /// stopped against a bound with the markers unfitted is not converged: `BOUND_BLOCKED`).
     pub converged: bool,
     /// RMS and maximum over the used markers of the distance model marker ↔ observed [m].
     pub residual_rms_m: f64,

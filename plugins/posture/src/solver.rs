@@ -7,9 +7,13 @@
 //! unobserved directions) is analysed on every frame. Unobserved directions get a damped prior
 //! (weight `prior_weight`, only along those directions) on the next frame, and on this one too
 //! when they appear (the frame is then solved again from the prediction with the prior). Its
-//! target is the prediction for the pelvis translation and the last fully observed posture for
-//! the angles: anchoring the angles there keeps them from creeping while the null space turns
-//! with the motion, and the prediction's velocity along those directions decays. With too few
+//! target comes from motion matching ([`crate::history`]): the prediction moved along the
+//! unobserved directions toward the recent fully observed posture whose observed angles best
+//! match it (in a cyclic motion such as walking, the same phase one cycle earlier). Without a
+//! good enough match (no cycle in the history yet) the target is the prediction for the pelvis
+//! translation and the last fully observed posture for the angles: anchoring the angles there
+//! keeps them from creeping while the null space turns with the motion, and the prediction's
+//! velocity along those directions decays. With too few
 //! markers the frame holds the prediction. In `Calibrated` mode the first frames fill a window,
 //! the body dimensions are fitted once on it ([`crate::calibration`]) and held fixed
 //! afterwards. After the warm-up, `solve` allocates nothing.
@@ -21,7 +25,8 @@ use nalgebra::{Point3, SMatrix};
 
 use bip_capture::MarkerFrame;
 use bip_model::{
-    BodyPoint, Bounds, DIMS_START, Data, MarkerSet, Model, NOMINAL_DIMS, NQ, Q, standing, with_dims,
+    BodyPoint, Bounds, DIMS_START, Data, Joint, MarkerSet, Model, NOMINAL_DIMS, NQ, Q, standing,
+    with_dims,
 };
 
 use crate::angles::{PELVIS_ROTATIONS, is_rotation};
@@ -29,6 +34,7 @@ use crate::calibration::{Calibration, Window, calibrate, user_markers};
 use crate::cold_start::align_pelvis;
 use crate::config::{DimensionMode, SolverConfig, SolverError};
 use crate::gauss_newton::{GaussNewton, Observations, Outcome, Prior, Settings};
+use crate::history::History;
 use crate::observability::{Analysis, Observability};
 use crate::prediction::{Predictor, Start};
 use crate::report::{Posture, PostureFlags, SolveReport};
@@ -70,6 +76,10 @@ pub struct Solver {
     /// unobserved joint and rotation directions (anchoring them there, rather than to the
     /// prediction, keeps them from creeping while the null space turns with the motion).
     anchor: Option<Q>,
+    /// Recent fully observed postures, searched for the prior's target (motion matching).
+    history: History,
+    /// Whether the prior's target of this frame came from the history.
+    matched: bool,
     /// Target of the prior on this frame.
     target: Q,
     predictor: Predictor,
@@ -111,7 +121,15 @@ impl Solver {
                 Dims::Collecting(Window::new(window_frames, n))
             }
         };
+        let mut angles = [false; NQ];
+        for k in 0..model.n_frames() {
+            if let Joint::Revolute { q, .. } = model.frame(k).joint() {
+                angles[q] = true;
+            }
+        }
         Ok(Solver {
+            history: History::new(cfg.history_s, cfg.history_step_s, angles),
+            matched: false,
             gn: GaussNewton::new(&model, n),
             cold_data: model.new_data(),
             points: set.points().to_vec(),
@@ -180,6 +198,7 @@ impl Solver {
         self.predictor.reset();
         self.prior_directions = 0;
         self.anchor = None;
+        self.history.clear();
         self.last_visible.fill(false);
     }
 
@@ -271,6 +290,10 @@ impl Solver {
             .update(frame.time, &q, unobserved, self.cfg.velocity_decay_s);
         if self.prior_directions == 0 && outcome.converged {
             self.anchor = Some(q);
+            self.history.push(frame.time, &q);
+        }
+        if self.matched {
+            flags.insert(PostureFlags::MOTION_MATCHED);
         }
         self.collect_for_calibration(&q, &mut flags);
 
@@ -353,9 +376,24 @@ impl Solver {
             positions: &self.positions,
             visible: &self.visible,
         };
-        // Translations and dimensions follow the prediction; angles the anchor.
+        // The prediction moved along the unobserved directions toward the matched past
+        // posture; without a match, translations and dimensions follow the prediction and
+        // angles the anchor.
         self.target = *pred;
-        if let Some(anchor) = &self.anchor {
+        self.matched = self.prior_directions > 0
+            && self
+                .history
+                .matched_target(
+                    pred,
+                    self.observability.null_basis(),
+                    self.prior_directions as usize,
+                    self.cfg.match_tolerance_rad,
+                    &mut self.target,
+                )
+                .is_some();
+        if !self.matched
+            && let Some(anchor) = &self.anchor
+        {
             for i in (0..15).chain(PELVIS_ROTATIONS) {
                 self.target[i] = anchor[i];
             }
@@ -391,6 +429,9 @@ impl Solver {
         }
         if outcome.at_limit {
             flags.insert(PostureFlags::AT_LIMIT);
+        }
+        if outcome.bound_blocked {
+            flags.insert(PostureFlags::BOUND_BLOCKED);
         }
         if analysis.rank < analysis.unknowns {
             flags.insert(PostureFlags::RANK_DEFICIENT);

@@ -55,6 +55,9 @@ pub fn report_rank(a: usize, b: usize) -> usize {
         .map_or(25, |&(_, _, r)| r)
 }
 
+/// Walking tracked before the occlusion starts, s: enough for the solver's motion matching to
+/// hold about two gait cycles (1.09 s each at the default cadence).
+pub const WALK_BEFORE_GAP_S: f64 = 2.5;
 /// Length of the occlusion while tracking, s.
 pub const GAP_S: f64 = 1.0;
 /// The first part of the gap over which rank-deficient doublets are judged, s.
@@ -119,14 +122,14 @@ pub struct GapBench {
 }
 
 impl GapBench {
-    /// Tracks the subject's walk up to the gap start: at least 1 s, and past the calibration
-    /// window of the solver.
+    /// Tracks the subject's walk up to the gap start: [`WALK_BEFORE_GAP_S`], and past the
+    /// calibration window of the solver.
     pub fn new(subject: Subject) -> GapBench {
         let model = subject.model().clone();
         let mut solver = tracking_solver(&model);
         let rate = subject.rate_hz();
         let window = calibration_frames();
-        let start = (rate as u64).max(window + (rate * 0.1) as u64);
+        let start = ((WALK_BEFORE_GAP_S * rate) as u64).max(window + (rate * 0.1) as u64);
         let mut subject = subject;
         for i in 0..start {
             let frame = subject.frame(i);
@@ -277,7 +280,8 @@ fn write(
     let intro = format!(
         "All 78 doublets of the 13 tags. Static part: {} walking postures reconstructed from \
          standing (free dimensions); ranks as in tags.md. Gap part: the doublet hidden for {GAP_S} s \
-         while tracking the {} Hz walk (warm start, calibrated dimensions).",
+         after {WALK_BEFORE_GAP_S} s of tracking the {} Hz walk (warm start, calibrated \
+         dimensions).",
         options.postures, options.rate_hz
     );
     table.write(

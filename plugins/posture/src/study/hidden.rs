@@ -46,6 +46,9 @@ pub struct HiddenResult {
     /// Static reconstructions that stopped in a local minimum: residual above
     /// [`LOCAL_MINIMUM_M`] on noise-free markers.
     pub local_minima: usize,
+    /// ... of which the solver reported converged (it should not: such a stop is
+    /// `BOUND_BLOCKED` or `NOT_CONVERGED`).
+    pub local_minima_converged: usize,
 }
 
 /// A noise-free reconstruction whose largest marker residual exceeds this is a wrong minimum.
@@ -123,6 +126,7 @@ impl Bench {
             mean: QError::default(),
             iterations: 0.0,
             local_minima: 0,
+            local_minima_converged: 0,
         };
         let mut errors = Vec::with_capacity(self.walking.len());
         let mut iterations = 0.0;
@@ -146,7 +150,9 @@ impl Bench {
             out.worst = out.worst.max(e);
             errors.push(e);
             iterations += posture.report.iterations as f64;
-            out.local_minima += (posture.report.residual_max_m > LOCAL_MINIMUM_M) as usize;
+            let local_minimum = posture.report.residual_max_m > LOCAL_MINIMUM_M;
+            out.local_minima += local_minimum as usize;
+            out.local_minima_converged += (local_minimum && posture.report.converged) as usize;
         }
         let standing = self.standing;
         out.rank_standing = self.spectrum_at(&standing, &visible).rank;
@@ -157,7 +163,7 @@ impl Bench {
 }
 
 /// Columns of [`HiddenResult::row`].
-pub(crate) const HEADER: [&str; 14] = [
+pub(crate) const HEADER: [&str; 15] = [
     "hidden",
     "rank_walking",
     "rank_pose_of_21",
@@ -171,6 +177,7 @@ pub(crate) const HEADER: [&str; 14] = [
     "worst_dims_mm",
     "mean_report_l1",
     "local_minima",
+    "local_minima_reported_converged",
     "weak_dofs",
 ];
 
@@ -202,6 +209,7 @@ impl HiddenResult {
             f(self.worst.dims_sum_mm, 3),
             e(self.mean.report_l1),
             self.local_minima.to_string(),
+            self.local_minima_converged.to_string(),
             weak.join(" "),
         ]
     }

@@ -6,7 +6,7 @@ use std::cell::Cell;
 
 use bip_capture::synthetic::{Occlusion, OcclusionWindow, Subject, SubjectConfig};
 use bip_model::{MarkerSet, Model};
-use bip_posture::{Solver, SolverConfig};
+use bip_posture::{PostureFlags, Solver, SolverConfig};
 
 struct Counting;
 
@@ -66,10 +66,11 @@ fn solve_allocates_nothing_after_warm_up() {
     }
     assert!(solver.calibration().is_some());
     let before = allocations();
-    let mut flagged = 0;
+    let (mut flagged, mut matched) = (0, 0);
     for f in &frames[360..] {
         let p = solver.solve(f);
         flagged += p.report.flags.is_flagged() as usize;
+        matched += p.report.flags.contains(PostureFlags::MOTION_MATCHED) as usize;
     }
     let during = allocations() - before;
     assert_eq!(during, 0, "{during} allocations in 360 solves");
@@ -77,4 +78,5 @@ fn solve_allocates_nothing_after_warm_up() {
         flagged > 50,
         "the occlusions were exercised ({flagged} flagged frames)"
     );
+    assert!(matched > 0, "the motion matching was exercised");
 }

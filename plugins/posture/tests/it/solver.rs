@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use bip_capture::MarkerFrame;
-use bip_capture::synthetic::{Occlusion, OcclusionWindow, REPORT_TAGS, Subject, SubjectConfig};
+use bip_capture::synthetic::{REPORT_TAGS, Subject, SubjectConfig};
 use bip_model::{BodyPoint, DIMS_START, MarkerSet, Model, NQ, Q, standing};
 use bip_posture::angles::{difference, is_rotation};
 use bip_posture::{DimensionMode, PostureFlags, Solver, SolverConfig};
@@ -127,40 +127,57 @@ fn one_millimetre_noise_gives_small_angle_errors_and_calibrated_dimensions() {
     assert_eq!(solver.dims(), c.dims);
 }
 
-/// Every doublet of the report's 13 markers hidden for 1 s while walking.
+/// Every doublet of the report's 13 markers hidden for 1 s while walking, after 2.5 s of
+/// walking (so the motion matching of the solver holds two gait cycles). Full rank: ≤ 1° over
+/// the whole second; rank-deficient or weakly observed: no divergence over the second, the
+/// unobserved DOFs named, ≤ 5° over the first 0.5 s.
 #[test]
 fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded() {
     let model = Model::bip2000();
     let rate = 300.0;
-    let (gap_start, gap_end) = (0.5, 1.5);
-    let mut deficient = 0;
+    let (gap_start, gap_s, judged_s) = (2.5, 1.0, 0.5);
+    let (start, end) = (
+        (gap_start * rate) as u64,
+        ((gap_start + gap_s) * rate) as u64,
+    );
+    let judged_end = ((gap_start + judged_s) * rate) as u64;
+    let mut s = subject(SubjectConfig {
+        rate_hz: rate,
+        duration_s: gap_start + gap_s,
+        ..SubjectConfig::default()
+    });
+    let cfg = SolverConfig {
+        dims: DimensionMode::Calibrated { window_frames: 150 },
+        ..SolverConfig::default()
+    };
+    // The walk up to the gap is the same for every doublet: tracked once.
+    let mut walked = solver(cfg);
+    for i in 0..start {
+        let p = walked.solve(&s.frame(i));
+        assert!(
+            p.report.converged && p.report.residual_max_m < 1e-9,
+            "frame {i}"
+        );
+    }
+    let (mut deficient, mut within, mut failures) = (0, 0, Vec::new());
+    let (mut full_worst, mut deficient_worst) = (0.0f64, 0.0f64);
     for a in 0..13 {
         for b in a + 1..13 {
             let labels = [
                 format!("T{:02}", REPORT_TAGS[a]),
                 format!("T{:02}", REPORT_TAGS[b]),
             ];
-            let occlusion = Occlusion::Windows(
-                labels
-                    .iter()
-                    .map(|l| OcclusionWindow::new(l, gap_start, gap_end))
-                    .collect(),
-            );
-            let mut s = subject(SubjectConfig {
-                occlusion,
-                rate_hz: rate,
-                duration_s: gap_end,
-                ..SubjectConfig::default()
-            });
-            let cfg = SolverConfig {
-                dims: DimensionMode::Calibrated { window_frames: 150 },
-                ..SolverConfig::default()
-            };
-            let mut solver = solver(cfg);
-            let (mut exact_deficiency, mut weak, mut named, mut err_max) =
-                (false, false, 0u32, 0.0f64);
-            for i in 0..(gap_end * rate) as u64 {
-                let p = solver.solve(&s.frame(i));
+            let mut solver = walked.clone();
+            let (mut exact_deficiency, mut weak, mut named) = (false, false, 0u32);
+            let (mut err_gap, mut err_judged) = (0.0f64, 0.0f64);
+            for i in start..end {
+                let mut frame = s.frame(i);
+                for (k, l) in frame.labels.iter().enumerate() {
+                    if labels.contains(l) {
+                        frame.markers[k] = None;
+                    }
+                }
+                let p = solver.solve(&frame);
                 let r = p.report;
                 assert!(p.q.iter().all(|v| v.is_finite()), "{labels:?} frame {i}");
                 // Visible markers stay fitted to 0.1 mm (after weakly observed stretches the
@@ -175,9 +192,6 @@ fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded()
                     r.residual_max_m < fit,
                     "{labels:?} frame {i}: visible markers not fitted {r:?}"
                 );
-                if (i as f64) < gap_start * rate {
-                    continue;
-                }
                 assert_eq!(r.markers_used, 11);
                 exact_deficiency |= r.rank < r.unknowns;
                 weak |= r.flags.contains(PostureFlags::PRIOR_APPLIED);
@@ -189,27 +203,40 @@ fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded()
                         "{labels:?} frame {i}"
                     );
                 }
-                err_max = err_max.max(max_angle_error_deg(&p.q, &s.truth(i)));
+                let err = max_angle_error_deg(&p.q, &s.truth(i));
+                err_gap = err_gap.max(err);
+                if i < judged_end {
+                    err_judged = err_judged.max(err);
+                }
             }
             let names: Vec<&str> = (0..NQ)
                 .filter(|k| named & (1 << k) != 0)
                 .map(|k| model.q_name(k))
                 .collect();
             println!(
-                "{labels:?} exact {exact_deficiency} weak {weak} error {err_max:.2} deg {names:?}"
+                "{labels:?} exact {exact_deficiency} weak {weak} error {err_judged:.2} deg over \
+                 {judged_s} s, {err_gap:.2} deg over {gap_s} s {names:?}"
             );
             if !exact_deficiency && !weak {
-                assert!(
-                    err_max <= 1.0,
-                    "{labels:?}: full rank, error {err_max:.3} deg"
-                );
+                full_worst = full_worst.max(err_gap);
+                if err_gap > 1.0 {
+                    failures.push(format!("{labels:?}: full rank, {err_gap:.3} deg"));
+                }
             } else {
                 deficient += 1;
+                deficient_worst = deficient_worst.max(err_judged);
                 assert!(!names.is_empty(), "{labels:?}: unobserved DOFs not named");
                 assert!(
-                    err_max < 90.0,
-                    "{labels:?}: diverged ({err_max:.1} deg, {names:?})"
+                    err_gap < 45.0,
+                    "{labels:?}: diverged ({err_gap:.1} deg, {names:?})"
                 );
+                if err_judged <= 5.0 {
+                    within += 1;
+                } else {
+                    failures.push(format!(
+                        "{labels:?}: {err_judged:.2} deg over {judged_s} s ({names:?})"
+                    ));
+                }
             }
             // The two toes of a foot leave its ankle unobserved, and only it.
             if labels == ["T01", "T02"] {
@@ -224,10 +251,100 @@ fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded()
             }
         }
     }
+    println!(
+        "full rank: worst {full_worst:.3} deg; rank-deficient or weak: {within} of {deficient} \
+         within 5 deg, worst {deficient_worst:.2} deg"
+    );
     assert!(
         (10..=40).contains(&deficient),
         "{deficient} doublets lose rank or observability"
     );
+    assert!(
+        failures.is_empty(),
+        "issue 2's figures missed: {failures:#?}"
+    );
+}
+
+/// A gap that starts before the history holds a gait cycle: the motion matching finds nothing
+/// close enough after a while and the prior falls back to the last fully observed posture,
+/// without diverging.
+#[test]
+fn occlusion_before_a_cycle_of_history_falls_back_to_the_anchor() {
+    let rate = 300.0;
+    let (gap_start, gap_end) = (0.4, 1.4);
+    let hidden = ["T01", "T02"];
+    let mut s = subject(SubjectConfig {
+        rate_hz: rate,
+        duration_s: gap_end,
+        ..SubjectConfig::default()
+    });
+    let mut solver = solver(free_dims());
+    let (mut matched, mut fallback, mut err_max) = (0, 0, 0.0f64);
+    for i in 0..(gap_end * rate) as u64 {
+        let mut frame = s.frame(i);
+        let in_gap = i as f64 >= gap_start * rate;
+        if in_gap {
+            for (k, l) in frame.labels.iter().enumerate() {
+                if hidden.contains(&l.as_str()) {
+                    frame.markers[k] = None;
+                }
+            }
+        }
+        let p = solver.solve(&frame);
+        if !in_gap {
+            continue;
+        }
+        let f = p.report.flags;
+        assert!(f.contains(PostureFlags::PRIOR_APPLIED), "frame {i}");
+        if f.contains(PostureFlags::MOTION_MATCHED) {
+            matched += 1;
+        } else {
+            fallback += 1;
+        }
+        err_max = err_max.max(max_angle_error_deg(&p.q, &s.truth(i)));
+    }
+    println!("{matched} frames matched, {fallback} fell back, worst error {err_max:.2} deg");
+    assert!(
+        matched > 0 && fallback > 0,
+        "{matched} matched, {fallback} fell back"
+    );
+    assert!(err_max < 45.0, "diverged: {err_max:.1} deg");
+}
+
+/// Started from standing, a bounded Gauss-Newton can stop against a bound in a wrong minimum
+/// (a foot or knee flipped, millimetres of residual): such a stop is not reported converged.
+#[test]
+fn cold_starts_stopped_against_a_bound_are_not_reported_converged() {
+    let model = Model::bip2000();
+    let s = subject(SubjectConfig::default());
+    let mut solver = solver(SolverConfig {
+        max_iterations: 30,
+        ..free_dims()
+    });
+    let set = MarkerSet::report13(&model);
+    let (mut wrong, mut blocked) = (0, 0);
+    for hidden in [[0usize, 1], [0, 3], [2, 3], [1, 9], [3, 8], [6, 9]] {
+        for k in 0..20 {
+            let q = s.truth(k * 33);
+            let mut frame = frame_from(&model, &set, &q, 0.0);
+            for &h in &hidden {
+                frame.markers[h] = None;
+            }
+            solver.reset();
+            let r = solver.solve(&frame).report;
+            if r.residual_max_m > 1e-4 {
+                wrong += 1;
+                assert!(!r.converged, "{hidden:?} posture {k}: {r:?}");
+                assert!(r.flags.contains(PostureFlags::NOT_CONVERGED));
+            }
+            if r.flags.contains(PostureFlags::BOUND_BLOCKED) {
+                blocked += 1;
+                assert!(!r.converged && r.flags.contains(PostureFlags::AT_LIMIT));
+            }
+        }
+    }
+    println!("{wrong} wrong minima, {blocked} blocked by a bound");
+    assert!(wrong > 0 && blocked > 0, "the case was exercised");
 }
 
 fn frame_from(model: &Model, set: &MarkerSet, q: &Q, time: f64) -> MarkerFrame {
