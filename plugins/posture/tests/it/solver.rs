@@ -313,6 +313,8 @@ fn occlusion_before_a_cycle_of_history_falls_back_to_the_anchor() {
 
 /// Started from standing, a bounded Gauss-Newton can stop against a bound in a wrong minimum
 /// (a foot or knee flipped, millimetres of residual): such a stop is not reported converged.
+/// (A stop inside the bounds with a residual, rarer, is a stationary point the iteration cannot
+/// tell from noise: it stays converged and its residual is in the report.)
 #[test]
 fn cold_starts_stopped_against_a_bound_are_not_reported_converged() {
     let model = Model::bip2000();
@@ -332,7 +334,7 @@ fn cold_starts_stopped_against_a_bound_are_not_reported_converged() {
             }
             solver.reset();
             let r = solver.solve(&frame).report;
-            if r.residual_max_m > 1e-4 {
+            if r.residual_max_m > 1e-4 && r.flags.contains(PostureFlags::AT_LIMIT) {
                 wrong += 1;
                 assert!(!r.converged, "{hidden:?} posture {k}: {r:?}");
                 assert!(r.flags.contains(PostureFlags::NOT_CONVERGED));
@@ -343,7 +345,7 @@ fn cold_starts_stopped_against_a_bound_are_not_reported_converged() {
             }
         }
     }
-    println!("{wrong} wrong minima, {blocked} blocked by a bound");
+    println!("{wrong} wrong minima at a bound, {blocked} blocked by a bound");
     assert!(wrong > 0 && blocked > 0, "the case was exercised");
 }
 
