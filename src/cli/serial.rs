@@ -170,6 +170,13 @@ pub fn record(a: RecordArgs) -> CliResult {
             },
             ..DriverConfig::default()
         };
+    if bip_capture::files::Format::from_path(&a.output) != Some(bip_capture::files::Format::C3d) {
+        return Err(format!(
+            "-o {}: the recording is written as C3D (.c3d)",
+            a.output.display()
+        )
+        .into());
+    }
     let tracker = Tracker::connect(&a.port, &cfg)?;
     let labels = tracker.labels();
     eprintln!(
@@ -217,9 +224,25 @@ pub fn record(a: RecordArgs) -> CliResult {
             bar.tick();
         }
     }
+    let frames = tracker.frames().clone();
     let stats = tracker.stop();
+    // Frames the reader delivered before it stopped are recorded too.
+    if failure.is_none()
+        && let Err(e) = frames.try_iter().try_for_each(|f| rec.push(&f))
+    {
+        failure = Some(e);
+    }
     bar.finish_and_clear();
-    let summary = rec.finish(&a.output)?;
+    let summary = rec.finish(&a.output).map_err(|e| {
+        let why = failure
+            .as_ref()
+            .map(|f| format!("recording stopped: {f}; "))
+            .unwrap_or_default();
+        format!(
+            "{why}{e}; the frames stay in {} (bipmirror recover {0})",
+            journal.display()
+        )
+    })?;
     eprintln!(
         "{} frames to {} ({} gap frames; driver: {} dropped, {} corrupt, {} resyncs, {} reconnects)",
         summary.frames,

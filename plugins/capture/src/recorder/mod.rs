@@ -243,7 +243,7 @@ pub fn read_journal(journal: &Path) -> Result<(Recording, RecordingSummary), Rec
 
 /// [`read_journal`] of a journal held in memory.
 pub fn read_journal_bytes(bytes: &[u8]) -> Result<(Recording, RecordingSummary), RecorderError> {
-    parse_journal(bytes, bytes.len() as u64, "<memory>")
+    parse_journal(bytes, bytes.len() as u64, "input")
 }
 
 /// Reads a journal of `total` bytes from `r`; `path` names it in errors.
