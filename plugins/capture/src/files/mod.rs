@@ -3,16 +3,19 @@
 //!
 //! Files keep their own units and axes; [`read`] converts at the boundary, from what the file
 //! says (C3D `POINT:UNITS`/`POINT:Y_SCREEN`, TRC `Units`) or from [`ReadOptions`], and records
-//! the conversion in [`SourceInfo`]. See `docs/formats.md`.
+//! the conversion in [`SourceInfo`]. [`Replay`] hands a recording's frames out as a live source
+//! (at its own rate or as fast as possible). See `docs/formats.md`.
 
 pub mod axes;
 pub mod c3d;
 mod cells;
 pub mod csv;
 mod labels;
+mod replay;
 pub mod trc;
 
 pub use axes::{AxesError, Axis, Conversion, LabAxes, LengthUnit};
+pub use replay::{Pace, Replay};
 
 use crate::MarkerFrame;
 use std::path::Path;
