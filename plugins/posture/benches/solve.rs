@@ -1,22 +1,24 @@
 //! Per-frame solve on the 600 Hz synthetic walk, warm start, calibrated dimensions: criterion
 //! gives the median; a plain loop afterwards prints the distribution (median, p99, max) from
-//! the solver's own per-frame timing.
+//! the solver's own per-frame timing, also with both right toes hidden after 2 s (every frame
+//! then rank-deficient: the observability analysis and the motion-matching search run on each).
 //!
 //! `cargo bench -p bip_posture --no-default-features --bench solve`
 
 use std::hint::black_box;
 
 use bip_capture::MarkerFrame;
-use bip_capture::synthetic::{Subject, SubjectConfig};
+use bip_capture::synthetic::{Occlusion, OcclusionWindow, Subject, SubjectConfig};
 use bip_model::{MarkerSet, Model};
 use bip_posture::{Solver, SolverConfig};
 use criterion::Criterion;
 
 /// A warmed-up solver (calibration done) and the frames that follow.
-fn setup(noise_std_m: f64) -> (Solver, Vec<MarkerFrame>) {
+fn setup(noise_std_m: f64, occlusion: Occlusion) -> (Solver, Vec<MarkerFrame>) {
     let model = Model::bip2000();
     let cfg = SubjectConfig {
         noise_std_m,
+        occlusion,
         duration_s: 40.0,
         ..SubjectConfig::default()
     };
@@ -34,7 +36,7 @@ fn setup(noise_std_m: f64) -> (Solver, Vec<MarkerFrame>) {
 }
 
 fn bench(c: &mut Criterion, name: &str, noise_std_m: f64) {
-    let (mut solver, frames) = setup(noise_std_m);
+    let (mut solver, frames) = setup(noise_std_m, Occlusion::None);
     let mut k = 0;
     c.bench_function(name, |b| {
         b.iter(|| {
@@ -49,8 +51,8 @@ fn bench(c: &mut Criterion, name: &str, noise_std_m: f64) {
     });
 }
 
-fn distribution(name: &str, noise_std_m: f64) {
-    let (mut solver, frames) = setup(noise_std_m);
+fn distribution(name: &str, noise_std_m: f64, occlusion: Occlusion) {
+    let (mut solver, frames) = setup(noise_std_m, occlusion);
     let mut times: Vec<f64> = Vec::with_capacity(frames.len());
     let mut iterations = 0u64;
     for f in &frames {
@@ -76,6 +78,12 @@ fn main() {
     bench(&mut c, "solve/walk_600hz_noise_free", 0.0);
     bench(&mut c, "solve/walk_600hz_1mm_noise", 0.001);
     c.final_summary();
-    distribution("walk_600hz_noise_free", 0.0);
-    distribution("walk_600hz_1mm_noise", 0.001);
+    distribution("walk_600hz_noise_free", 0.0, Occlusion::None);
+    distribution("walk_600hz_1mm_noise", 0.001, Occlusion::None);
+    let toes = ["T01", "T02"].map(|l| OcclusionWindow::new(l, 2.0, 40.0));
+    distribution(
+        "walk_600hz_toes_hidden_after_2s",
+        0.0,
+        Occlusion::Windows(toes.to_vec()),
+    );
 }
