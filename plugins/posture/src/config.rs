@@ -56,9 +56,18 @@ pub struct SolverConfig {
     /// A matched past posture is used only if its observed angles are within this RMS of the
     /// prediction [rad]; otherwise the prior holds the last fully observed posture.
     pub match_tolerance_rad: f64,
+    /// Expected error of the prior's target along weakly observed directions [rad or m]: with
+    /// an estimated marker noise σ̂, directions whose singular value is within a few
+    /// σ̂ / `target_std` of zero are damped toward it ([`crate::solver`]).
+    #[serde(default = "default_target_std")]
+    pub target_std: f64,
     /// In `Calibrated` mode, also estimate the local offsets of user markers (markers that are
     /// not model tags).
     pub calibrate_offsets: bool,
+}
+
+fn default_target_std() -> f64 {
+    0.03
 }
 
 impl Default for SolverConfig {
@@ -79,7 +88,8 @@ impl Default for SolverConfig {
             max_gap_s: 0.5,
             history_s: 3.0,
             history_step_s: 0.01,
-            match_tolerance_rad: 0.05,
+            match_tolerance_rad: 0.1,
+            target_std: default_target_std(),
             calibrate_offsets: false,
         }
     }
@@ -127,6 +137,7 @@ impl SolverConfig {
         positive("history_s", self.history_s)?;
         positive("history_step_s", self.history_step_s)?;
         positive("match_tolerance_rad", self.match_tolerance_rad)?;
+        positive("target_std", self.target_std)?;
         if self.history_s / self.history_step_s > 1e5 {
             return Err(SolverError::InvalidConfig {
                 field: "history_step_s",

@@ -10,7 +10,17 @@
 //! the first frame, after [`Observability::invalidate`] (a new occlusion pattern), when the fast
 //! path does not converge, and whenever some direction is unobserved (to span all of them).
 //! The rank counts singular values above `rank_tolerance · √trace(JᵀJ)` (√trace is within a
-//! factor √n of σ_max). Allocation-free (fixed-size nalgebra matrices).
+//! factor √n of σ_max).
+//!
+//! Between unobserved and well observed lie the *weakly observed* directions: a singular value
+//! σ that the noise of the markers can barely resolve (an error of ε m on the markers moves q by
+//! about ε/σ along that direction). Given a damping scale λ (marker noise over the expected
+//! error of the prior's target, see [`crate::solver`]), every direction with σ < [`DAMPING_RANGE`]·λ
+//! gets a damping weight λ²·w(σ/λ), w(x) = 1/(1+x²) shifted to vanish at x = [`DAMPING_RANGE`]
+//! (continuous, 1 at σ = 0, ½ about σ = λ): the Tikhonov regularisation of a Gaussian prior,
+//! tapered so that well observed directions keep none. They span [`Observability::damping`]. With
+//! noise-free markers λ ≈ 0 and no direction is damped. Allocation-free (fixed-size nalgebra
+//! matrices).
 
 use nalgebra::{Matrix4, SMatrix, SymmetricEigen, Vector4};
 
@@ -31,6 +41,9 @@ pub struct Analysis {
     pub null_directions: u32,
     /// Bit i: q_{i+1} has a significant component in one of those directions.
     pub null_dofs: u32,
+    /// Observed directions weak enough for the damping scale to give them a damping weight:
+    /// they span [`Observability::damping`].
+    pub damped_directions: u32,
 }
 
 /// Workspace of the analysis; keeps the projector onto the unobserved directions of the last
@@ -39,8 +52,11 @@ pub struct Analysis {
 pub struct Observability {
     scratch: SMatrix<f64, NQ, NQ>,
     projector: SMatrix<f64, NQ, NQ>,
+    /// Σ w v vᵀ over the damped directions of the last analysis, and the projector onto them.
+    damping: SMatrix<f64, NQ, NQ>,
+    damped_projector: SMatrix<f64, NQ, NQ>,
     /// Orthonormal basis of the unobserved directions of the last analysis (the first
-    /// `null_directions` columns).
+    /// `null_directions` columns), then of the damped ones (the next `damped_directions`).
     null_basis: SMatrix<f64, NQ, NQ>,
     /// Eigenvectors of the smallest eigenvalues at the last analysis (warm start): the
     /// reported ones and a guard vector, so the third converges at the rate λ3/λ5.
@@ -54,6 +70,19 @@ const BLOCK: usize = N_SINGULAR + 1;
 /// on the reported eigenpairs (a Ritz value is within the residual norm of an eigenvalue).
 const FAST_ITERATIONS: usize = 4;
 const FAST_RESIDUAL: f64 = 1e-3;
+/// Directions with a singular value below this many damping scales λ are damped.
+pub const DAMPING_RANGE: f64 = 3.0;
+
+/// Damping weight of a direction of singular value `sigma` at damping scale `lambda`:
+/// λ²·(1/(1+x²) − c)/(1 − c), x = σ/λ, c = 1/(1 + DAMPING_RANGE²); zero beyond the range.
+pub fn damping_weight(sigma: f64, lambda: f64) -> f64 {
+    if lambda.is_nan() || lambda <= 0.0 || sigma >= DAMPING_RANGE * lambda {
+        return 0.0;
+    }
+    let x = sigma / lambda;
+    let c = 1.0 / (1.0 + DAMPING_RANGE * DAMPING_RANGE);
+    lambda * lambda * (1.0 / (1.0 + x * x) - c) / (1.0 - c)
+}
 
 impl Default for Observability {
     fn default() -> Self {
@@ -66,6 +95,8 @@ impl Observability {
         Observability {
             scratch: SMatrix::zeros(),
             projector: SMatrix::zeros(),
+            damping: SMatrix::zeros(),
+            damped_projector: SMatrix::zeros(),
             null_basis: SMatrix::zeros(),
             basis: SMatrix::zeros(),
             basis_valid: false,
@@ -83,21 +114,36 @@ impl Observability {
         &self.projector
     }
 
+    /// Damping matrix Σ λ²w(σ/λ) v vᵀ over the damped directions of the last analysis (zero
+    /// when none).
+    pub fn damping(&self) -> &SMatrix<f64, NQ, NQ> {
+        &self.damping
+    }
+
+    /// Orthogonal projector onto the damped directions of the last analysis.
+    pub fn damped_projector(&self) -> &SMatrix<f64, NQ, NQ> {
+        &self.damped_projector
+    }
+
     /// Orthonormal basis of the unobserved directions of the last analysis: its first
-    /// `null_directions` columns span [`Observability::projector`].
+    /// `null_directions` columns span [`Observability::projector`], the next
+    /// `damped_directions` the damped ones.
     pub fn null_basis(&self) -> &SMatrix<f64, NQ, NQ> {
         &self.null_basis
     }
 
     /// Analyses the symmetric normal matrix `jtj` (full or lower triangle) over the unknowns
-    /// marked in `free`.
+    /// marked in `free`, with damping scale `lambda` [m per unit of q] (0: no damping).
     pub fn analyse(
         &mut self,
         jtj: &SMatrix<f64, NQ, NQ>,
         free: &[bool; NQ],
         cfg: &SolverConfig,
+        lambda: f64,
     ) -> Analysis {
         self.projector.fill(0.0);
+        self.damping.fill(0.0);
+        self.damped_projector.fill(0.0);
         let unknowns = free.iter().filter(|f| **f).count();
         let mut out = Analysis {
             unknowns: unknowns as u32,
@@ -127,16 +173,37 @@ impl Observability {
         }
         let rank_floor = cfg.rank_tolerance * trace.max(0.0).sqrt();
         let null_floor = cfg.observability_threshold.max(rank_floor);
+        let damped_floor = DAMPING_RANGE * lambda.max(0.0);
         if let Some(smallest) = self.fast_smallest(trace)
             && smallest[0] >= null_floor * null_floor
         {
             for (s, l) in out.smallest_singular.iter_mut().zip(smallest) {
                 *s = l.max(0.0).sqrt();
             }
+            // The reported directions are all the damped ones unless the last of them is
+            // damped too (then the full path spans every one).
+            if out.smallest_singular[N_SINGULAR - 1] < damped_floor {
+                self.full(
+                    free, unknowns, rank_floor, null_floor, lambda, cfg, &mut out,
+                );
+                return out;
+            }
             out.rank = unknowns as u32;
+            for k in 0..N_SINGULAR {
+                let w = damping_weight(out.smallest_singular[k], lambda);
+                if w > 0.0 {
+                    let v = self.basis.column(k);
+                    self.damping += v * v.transpose() * w;
+                    self.damped_projector += v * v.transpose();
+                    self.null_basis.set_column(k, &v);
+                    out.damped_directions += 1;
+                }
+            }
             return out;
         }
-        self.full(free, unknowns, rank_floor, null_floor, cfg, &mut out);
+        self.full(
+            free, unknowns, rank_floor, null_floor, lambda, cfg, &mut out,
+        );
         out
     }
 
@@ -170,13 +237,16 @@ impl Observability {
         None
     }
 
-    /// Full eigendecomposition: spectrum, unobserved directions, and a new warm-start basis.
+    /// Full eigendecomposition: spectrum, unobserved and damped directions, and a new
+    /// warm-start basis.
+    #[allow(clippy::too_many_arguments)]
     fn full(
         &mut self,
         free: &[bool; NQ],
         unknowns: usize,
         rank_floor: f64,
         null_floor: f64,
+        lambda: f64,
         cfg: &SolverConfig,
         out: &mut Analysis,
     ) {
@@ -209,6 +279,18 @@ impl Observability {
                     out.null_dofs |= 1 << i;
                 }
             }
+        }
+        let held = out.null_directions as usize;
+        for (k, &o) in order.iter().enumerate().take(unknowns).skip(held) {
+            let w = damping_weight(decomposition.eigenvalues[o].max(0.0).sqrt(), lambda);
+            if w <= 0.0 {
+                break;
+            }
+            let v = decomposition.eigenvectors.column(o);
+            self.damping += v * v.transpose() * w;
+            self.damped_projector += v * v.transpose();
+            self.null_basis.set_column(k, &v);
+            out.damped_directions += 1;
         }
     }
 }
@@ -247,7 +329,7 @@ mod tests {
         let cfg = SolverConfig::default();
         let mut obs = Observability::new();
         let all = [true; NQ];
-        let a = obs.analyse(&jtj, &all, &cfg);
+        let a = obs.analyse(&jtj, &all, &cfg, 0.0);
         assert_eq!((a.rank, a.unknowns, a.null_directions), (23, 25, 2));
         assert_eq!(a.null_dofs, 0b111);
         assert!(a.smallest_singular[0] < 1e-7 && a.smallest_singular[1] < 1e-7);
@@ -260,7 +342,7 @@ mod tests {
         // Fixing q1 removes it from the unknowns and from the null space.
         let mut free = all;
         free[0] = false;
-        let a = obs.analyse(&jtj, &free, &cfg);
+        let a = obs.analyse(&jtj, &free, &cfg, 0.0);
         assert_eq!(
             (a.rank, a.unknowns, a.null_directions, a.null_dofs),
             (23, 24, 1, 0b110)
@@ -277,11 +359,11 @@ mod tests {
             m.transpose() * m + SMatrix::identity() * 1e-3
         };
         let mut obs = Observability::new();
-        obs.analyse(&spd(0.0), &all, &cfg); // full path, sets the warm start
+        obs.analyse(&spd(0.0), &all, &cfg, 0.0); // full path, sets the warm start
         assert!(obs.basis_valid);
         for step in 1..5 {
             let h = spd(1e-3 * step as f64);
-            let a = obs.analyse(&h, &all, &cfg);
+            let a = obs.analyse(&h, &all, &cfg, 0.0);
             assert!(obs.basis_valid, "warm start kept");
             let mut eig: Vec<f64> = h.symmetric_eigenvalues().iter().copied().collect();
             eig.sort_by(f64::total_cmp);

@@ -86,6 +86,10 @@ pub struct SolveReport {
     pub null_dofs: u32,
     /// Number of unobserved directions (singular value below the observability threshold).
     pub null_directions: u32,
+    /// Number of weakly observed directions damped toward the prior's target (singular value
+    /// within a few noise-resolved units of zero; see [`crate::observability`]).
+    #[serde(default)]
+    pub damped_directions: u32,
     pub flags: PostureFlags,
     /// Wall time of the solve [µs].
     pub solve_time_us: f64,

@@ -16,12 +16,25 @@
 //! velocity along those directions decays. With too few
 //! markers the frame holds the prediction. In `Calibrated` mode the first frames fill a window,
 //! the body dimensions are fitted once on it ([`crate::calibration`]) and held fixed
-//! afterwards. After the warm-up, `solve` allocates nothing.
+//! afterwards.
+//!
+//! Marker noise makes some observed directions hardly better than unobserved ones: hiding a
+//! toe or a knee leaves the foot or the leg a second configuration (its mirror through a fold
+//! of the marker map) that fits the visible markers almost as well, and near the fold 1 mm of
+//! noise is enough to jump to it. So on warm frames with some marker missing, every direction
+//! whose singular value σ is within a few λ of zero is also damped toward the prior's target
+//! ([`crate::observability`]), and the unobserved ones are held with at least the weight λ²:
+//! λ = σ̂ / `target_std`, σ̂ the marker noise estimated from the residuals of the frames solved
+//! with every marker (Σr² over the 3m − n degrees of freedom of the fit, averaged over
+//! [`NOISE_TIME_S`]; restarted after the calibration), so the damping is that of a Gaussian
+//! prior of standard deviation `target_std` around the target, and vanishes with noise-free
+//! markers. Along damped directions the target is the motion matched posture as for
+//! unobserved ones, or else the prediction. After the warm-up, `solve` allocates nothing.
 
 use std::sync::Arc;
 use std::time::Instant;
 
-use nalgebra::{Point3, SMatrix};
+use nalgebra::{Point3, SMatrix, SVector};
 
 use bip_capture::MarkerFrame;
 use bip_model::{
@@ -29,7 +42,7 @@ use bip_model::{
     with_dims,
 };
 
-use crate::angles::{PELVIS_ROTATIONS, is_rotation};
+use crate::angles::{PELVIS_ROTATIONS, difference, is_rotation, wrap_q};
 use crate::calibration::{Calibration, Window, calibrate, user_markers};
 use crate::cold_start::align_pelvis;
 use crate::config::{DimensionMode, SolverConfig, SolverError};
@@ -38,6 +51,9 @@ use crate::history::History;
 use crate::observability::{Analysis, Observability};
 use crate::prediction::{Predictor, Start};
 use crate::report::{Posture, PostureFlags, SolveReport};
+
+/// Time constant of the running estimate of the marker noise [s].
+pub const NOISE_TIME_S: f64 = 0.5;
 
 /// Where the body dimensions stand.
 #[derive(Clone, Debug)]
@@ -69,9 +85,14 @@ pub struct Solver {
     /// Model workspace of the cold-start alignment.
     cold_data: Data,
     observability: Observability,
-    /// Prior weight matrix (prior_weight × projector) and whether it is in use.
+    /// Prior weight matrix (held weight × projector onto the unobserved directions, plus the
+    /// damping of the weakly observed ones) and the number of unobserved directions.
     prior: SMatrix<f64, NQ, NQ>,
     prior_directions: u32,
+    /// Weakly observed directions damped on this frame (their weights are in `prior`).
+    damped_directions: u32,
+    /// Running estimate of the marker noise variance [m²] and the time of its last update.
+    noise: Option<(f64, f64)>,
     /// Last posture solved with every direction observed: the target of the prior along the
     /// unobserved joint and rotation directions (anchoring them there, rather than to the
     /// prediction, keeps them from creeping while the null space turns with the motion).
@@ -146,6 +167,8 @@ impl Solver {
             observability: Observability::new(),
             prior: SMatrix::zeros(),
             prior_directions: 0,
+            damped_directions: 0,
+            noise: None,
             anchor: None,
             target: [0.0; NQ],
             predictor: Predictor::new(),
@@ -197,6 +220,7 @@ impl Solver {
     pub fn reset(&mut self) {
         self.predictor.reset();
         self.prior_directions = 0;
+        self.damped_directions = 0;
         self.anchor = None;
         self.history.clear();
         self.last_visible.fill(false);
@@ -221,6 +245,7 @@ impl Solver {
         if cold {
             flags.insert(PostureFlags::COLD_START);
             self.prior_directions = 0;
+            self.damped_directions = 0;
             align_pelvis(
                 &self.model,
                 &mut self.cold_data,
@@ -236,6 +261,13 @@ impl Solver {
             }
         }
         let free = self.free_mask();
+        // Damping only on warm frames with markers missing (never toward a cold start's guess;
+        // with every marker the set observes the body well and the residuals measure the noise).
+        let complete = n_visible == self.points.len();
+        let lambda = match self.noise {
+            Some((variance, _)) if !cold && !complete => variance.sqrt() / self.cfg.target_std,
+            _ => 0.0,
+        };
         if !self.labels_ok || n_visible < self.cfg.min_markers {
             flags.insert(PostureFlags::HELD_PREDICTION | PostureFlags::NOT_CONVERGED);
             self.predictor
@@ -260,29 +292,29 @@ impl Solver {
                 visible: &self.visible,
             };
             let normal = self.gn.normal_matrix_at(&self.model, &pred, &obs, &free);
-            let a = self.observability.analyse(normal, &free, &self.cfg);
-            self.set_prior(&a);
+            let a = self.observability.analyse(normal, &free, &self.cfg, lambda);
+            self.set_prior(&a, lambda);
         }
         self.last_visible.copy_from_slice(&self.visible);
 
         let mut q = pred;
         let mut outcome = self.fit(&pred, &free, &mut q);
-        let mut analysis = self
-            .observability
-            .analyse(self.gn.normal_matrix(), &free, &self.cfg);
+        let mut analysis =
+            self.observability
+                .analyse(self.gn.normal_matrix(), &free, &self.cfg, lambda);
         if analysis.null_directions != self.prior_directions {
             // What the solution sees differs from what the prediction saw: solve again with
             // the prior of the solution.
-            self.set_prior(&analysis);
+            self.set_prior(&analysis, lambda);
             let first = outcome.iterations;
             q = pred;
             outcome = self.fit(&pred, &free, &mut q);
             outcome.iterations += first;
-            analysis = self
-                .observability
-                .analyse(self.gn.normal_matrix(), &free, &self.cfg);
+            analysis =
+                self.observability
+                    .analyse(self.gn.normal_matrix(), &free, &self.cfg, lambda);
         }
-        self.set_prior(&analysis);
+        self.set_prior(&analysis, lambda);
 
         self.fill_flags(&outcome, &analysis, &mut flags);
         let unobserved = (self.prior_directions > 0).then_some(self.observability.projector());
@@ -291,6 +323,9 @@ impl Solver {
         if self.prior_directions == 0 && outcome.converged {
             self.anchor = Some(q);
             self.history.push(frame.time, &q);
+        }
+        if outcome.converged && complete {
+            self.update_noise(frame.time, &outcome, &analysis);
         }
         if self.matched {
             flags.insert(PostureFlags::MOTION_MATCHED);
@@ -308,6 +343,7 @@ impl Solver {
             smallest_singular: analysis.smallest_singular,
             null_dofs: analysis.null_dofs,
             null_directions: analysis.null_directions,
+            damped_directions: analysis.damped_directions,
             flags,
             solve_time_us: started.elapsed().as_secs_f64() * 1e6,
         };
@@ -363,11 +399,38 @@ impl Solver {
         n
     }
 
-    fn set_prior(&mut self, a: &Analysis) {
+    /// The prior of the next solves from analysis `a` at damping scale `lambda`: unobserved
+    /// directions get `prior_weight`, or the damping of a direction of zero singular value
+    /// (λ²) when that is larger, the weakly observed ones their damping.
+    fn set_prior(&mut self, a: &Analysis, lambda: f64) {
         self.prior_directions = a.null_directions;
-        if a.null_directions > 0 {
-            self.prior = self.observability.projector() * self.cfg.prior_weight;
+        self.damped_directions = a.damped_directions;
+        if a.null_directions + a.damped_directions > 0 {
+            let held = self.cfg.prior_weight.max(lambda * lambda);
+            self.prior = self.observability.projector() * held + self.observability.damping();
         }
+    }
+
+    /// Updates the running estimate of the marker noise with the residuals of a solved frame:
+    /// Σr² over the degrees of freedom of the fit (3 per marker, less the observed unknowns).
+    fn update_noise(&mut self, t: f64, outcome: &Outcome, a: &Analysis) {
+        let rows = 3 * outcome.markers_used;
+        let fitted = a.unknowns.saturating_sub(a.null_directions);
+        if rows <= fitted || !t.is_finite() {
+            return;
+        }
+        let sum2 = outcome.residual_rms_m.powi(2) * outcome.markers_used as f64;
+        let sample = sum2 / (rows - fitted) as f64;
+        if !sample.is_finite() {
+            return;
+        }
+        self.noise = Some(match self.noise {
+            Some((variance, last)) => {
+                let keep = (-(t - last).abs() / NOISE_TIME_S).exp();
+                (keep * variance + (1.0 - keep) * sample, t)
+            }
+            None => (sample, t),
+        });
     }
 
     fn fit(&mut self, pred: &Q, free: &[bool; NQ], q: &mut Q) -> Outcome {
@@ -380,23 +443,33 @@ impl Solver {
         // posture; without a match, translations and dimensions follow the prediction and
         // angles the anchor.
         self.target = *pred;
-        self.matched = self.prior_directions > 0
+        let held = (self.prior_directions + self.damped_directions) as usize;
+        self.matched = held > 0
             && self
                 .history
                 .matched_target(
                     pred,
                     self.observability.null_basis(),
-                    self.prior_directions as usize,
+                    held,
                     self.cfg.match_tolerance_rad,
                     &mut self.target,
                 )
                 .is_some();
         if !self.matched
+            && self.prior_directions > 0
             && let Some(anchor) = &self.anchor
         {
+            // Along the unobserved directions only (the damped ones keep the prediction).
+            let d = difference(anchor, pred);
+            let mut angles = SVector::<f64, NQ>::zeros();
             for i in (0..15).chain(PELVIS_ROTATIONS) {
-                self.target[i] = anchor[i];
+                angles[i] = d[i];
             }
+            let moved = self.observability.projector() * angles;
+            for i in 0..NQ {
+                self.target[i] += moved[i];
+            }
+            wrap_q(&mut self.target);
         }
         let prior = Prior {
             weight: &self.prior,
@@ -410,7 +483,7 @@ impl Solver {
             step_tolerance: self.cfg.step_tolerance,
             decrease_tolerance: self.cfg.decrease_tolerance,
         };
-        let prior = (self.prior_directions > 0).then_some(&prior);
+        let prior = (held > 0).then_some(&prior);
         let outcome = self.gn.solve(&self.model, &obs, prior, &settings, q);
         if !q.iter().all(|v| v.is_finite()) {
             // Cannot happen with finite inputs; never hand out a NaN posture.
@@ -471,6 +544,8 @@ impl Solver {
                 }
                 self.dims_value = c.dims;
                 self.predictor.set_dims(&c.dims);
+                // The residuals so far measured the model before calibration, not the noise.
+                self.noise = None;
                 self.calibration = Some(c);
                 flags.insert(PostureFlags::CALIBRATED);
             }

@@ -127,23 +127,55 @@ fn one_millimetre_noise_gives_small_angle_errors_and_calibrated_dimensions() {
     assert_eq!(solver.dims(), c.dims);
 }
 
-/// Every doublet of the report's 13 markers hidden for 1 s while walking, after 2.5 s of
-/// walking (so the motion matching of the solver holds two gait cycles). Full rank: ≤ 1° over
-/// the whole second; rank-deficient or weakly observed: no divergence over the second, the
-/// unobserved DOFs named, ≤ 5° over the first 0.5 s.
-#[test]
-fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded() {
+/// One doublet of the report's 13 markers hidden for [`GAP_S`] after [`GAP_START_S`] of walking.
+struct DoubletGap {
+    labels: [String; 2],
+    /// J lost rank on some frame of the gap.
+    exact: bool,
+    /// Some direction was held by the prior (rank-deficient or weakly observed).
+    weak: bool,
+    /// Names of the DOFs reported unobserved on some frame of the gap.
+    names: Vec<String>,
+    /// Largest angle error over the first [`JUDGED_S`] of the gap and over all of it [deg].
+    err_judged: f64,
+    err_gap: f64,
+}
+
+impl DoubletGap {
+    fn flagged(&self) -> bool {
+        self.exact || self.weak
+    }
+}
+
+const GAP_RATE_HZ: f64 = 300.0;
+const GAP_START_S: f64 = 2.5;
+const GAP_S: f64 = 1.0;
+const JUDGED_S: f64 = 0.5;
+
+/// Walks for [`GAP_START_S`] (so the motion matching holds two gait cycles), then hides each of
+/// the 78 doublets of the report's 13 markers for [`GAP_S`], at 300 Hz with marker noise of
+/// `noise_std_m` (`seed`), dimensions calibrated on the first 150 frames. Checks every frame
+/// (finite posture, 11 markers used, visible markers fitted within `fit_m`, or `at_limit_fit_m`
+/// when some unknown is at a bound, rank losses flagged and named) and returns, besides the
+/// doublets, the largest angle error over the same second without occlusion (the noise floor).
+fn doublet_gaps(
+    noise_std_m: f64,
+    seed: u64,
+    fit_m: f64,
+    at_limit_fit_m: f64,
+) -> (Vec<DoubletGap>, f64) {
     let model = Model::bip2000();
-    let rate = 300.0;
-    let (gap_start, gap_s, judged_s) = (2.5, 1.0, 0.5);
+    let rate = GAP_RATE_HZ;
     let (start, end) = (
-        (gap_start * rate) as u64,
-        ((gap_start + gap_s) * rate) as u64,
+        (GAP_START_S * rate) as u64,
+        ((GAP_START_S + GAP_S) * rate) as u64,
     );
-    let judged_end = ((gap_start + judged_s) * rate) as u64;
+    let judged_end = ((GAP_START_S + JUDGED_S) * rate) as u64;
     let mut s = subject(SubjectConfig {
         rate_hz: rate,
-        duration_s: gap_start + gap_s,
+        duration_s: GAP_START_S + GAP_S,
+        noise_std_m,
+        seed,
         ..SubjectConfig::default()
     });
     let cfg = SolverConfig {
@@ -154,21 +186,27 @@ fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded()
     let mut walked = solver(cfg);
     for i in 0..start {
         let p = walked.solve(&s.frame(i));
+        let fitted = if noise_std_m == 0.0 {
+            1e-9
+        } else {
+            f64::INFINITY
+        };
         assert!(
-            p.report.converged && p.report.residual_max_m < 1e-9,
-            "frame {i}"
+            p.report.converged && p.report.residual_max_m < fitted,
+            "frame {i}: {:?}",
+            p.report
         );
     }
-    let (mut deficient, mut within, mut failures) = (0, 0, Vec::new());
-    let (mut full_worst, mut deficient_worst) = (0.0f64, 0.0f64);
-    for a in 0..13 {
-        for b in a + 1..13 {
-            let labels = [
-                format!("T{:02}", REPORT_TAGS[a]),
-                format!("T{:02}", REPORT_TAGS[b]),
-            ];
+    let mut unoccluded = walked.clone();
+    let floor = (start..end)
+        .map(|i| max_angle_error_deg(&unoccluded.solve(&s.frame(i)).q, &s.truth(i)))
+        .fold(0.0, f64::max);
+    let mut gaps = Vec::new();
+    for (a, ta) in REPORT_TAGS.iter().enumerate() {
+        for tb in &REPORT_TAGS[a + 1..] {
+            let labels = [format!("T{ta:02}"), format!("T{tb:02}")];
             let mut solver = walked.clone();
-            let (mut exact_deficiency, mut weak, mut named) = (false, false, 0u32);
+            let (mut exact, mut weak, mut named) = (false, false, 0u32);
             let (mut err_gap, mut err_judged) = (0.0f64, 0.0f64);
             for i in start..end {
                 let mut frame = s.frame(i);
@@ -180,20 +218,17 @@ fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded()
                 let p = solver.solve(&frame);
                 let r = p.report;
                 assert!(p.q.iter().all(|v| v.is_finite()), "{labels:?} frame {i}");
-                // Visible markers stay fitted to 0.1 mm (after weakly observed stretches the
-                // iteration can settle 10 µm off), unless a DOF held by the prior pushes another
-                // one to its limit.
                 let fit = if r.flags.contains(PostureFlags::AT_LIMIT) {
-                    5e-3
+                    at_limit_fit_m
                 } else {
-                    1e-4
+                    fit_m
                 };
                 assert!(
                     r.residual_max_m < fit,
                     "{labels:?} frame {i}: visible markers not fitted {r:?}"
                 );
                 assert_eq!(r.markers_used, 11);
-                exact_deficiency |= r.rank < r.unknowns;
+                exact |= r.rank < r.unknowns;
                 weak |= r.flags.contains(PostureFlags::PRIOR_APPLIED);
                 named |= r.null_dofs;
                 if r.rank < r.unknowns {
@@ -209,48 +244,97 @@ fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded()
                     err_judged = err_judged.max(err);
                 }
             }
-            let names: Vec<&str> = (0..NQ)
+            let names = (0..NQ)
                 .filter(|k| named & (1 << k) != 0)
-                .map(|k| model.q_name(k))
+                .map(|k| model.q_name(k).to_string())
                 .collect();
+            let gap = DoubletGap {
+                labels,
+                exact,
+                weak,
+                names,
+                err_judged,
+                err_gap,
+            };
             println!(
-                "{labels:?} exact {exact_deficiency} weak {weak} error {err_judged:.2} deg over \
-                 {judged_s} s, {err_gap:.2} deg over {gap_s} s {names:?}"
+                "{:?} exact {} weak {} error {:.2} deg over {JUDGED_S} s, {:.2} deg over \
+                 {GAP_S} s {:?}",
+                gap.labels, gap.exact, gap.weak, gap.err_judged, gap.err_gap, gap.names
             );
-            if !exact_deficiency && !weak {
-                full_worst = full_worst.max(err_gap);
-                if err_gap > 1.0 {
-                    failures.push(format!("{labels:?}: full rank, {err_gap:.3} deg"));
-                }
-            } else {
-                deficient += 1;
-                deficient_worst = deficient_worst.max(err_judged);
-                assert!(!names.is_empty(), "{labels:?}: unobserved DOFs not named");
-                assert!(
-                    err_gap < 45.0,
-                    "{labels:?}: diverged ({err_gap:.1} deg, {names:?})"
-                );
-                if err_judged <= 5.0 {
-                    within += 1;
-                } else {
-                    failures.push(format!(
-                        "{labels:?}: {err_judged:.2} deg over {judged_s} s ({names:?})"
-                    ));
-                }
-            }
-            // The two toes of a foot leave its ankle unobserved, and only it.
-            if labels == ["T01", "T02"] {
-                assert_eq!(names, ["q1_r_ankle_frontal", "q2_r_ankle_sagittal"]);
-            }
-            if labels == ["T11", "T12"] {
-                assert_eq!(names, ["q5_l_ankle_frontal", "q6_l_ankle_sagittal"]);
-            }
-            // Without the bottom and one top trunk marker the trunk yaw is unobserved.
-            if labels == ["T16", "T18"] || labels == ["T16", "T19"] {
-                assert!(names.contains(&"q13_trunk_yaw"), "{labels:?}: {names:?}");
-            }
+            gaps.push(gap);
         }
     }
+    (gaps, floor)
+}
+
+/// Per class: the worst error of the full-rank doublets over the whole gap, and of the flagged
+/// ones (rank-deficient or weakly observed) over the judged first part and over the whole gap.
+fn class_maxima(gaps: &[DoubletGap]) -> (f64, f64, f64) {
+    let worst = |flagged: bool, f: fn(&DoubletGap) -> f64| {
+        gaps.iter()
+            .filter(|g| g.flagged() == flagged)
+            .map(f)
+            .fold(0.0, f64::max)
+    };
+    (
+        worst(false, |g| g.err_gap),
+        worst(true, |g| g.err_judged),
+        worst(true, |g| g.err_gap),
+    )
+}
+
+/// Every doublet of the report's 13 markers hidden for 1 s while walking, noise-free. Full
+/// rank: ≤ 1° over the whole second; rank-deficient or weakly observed: no divergence over the
+/// second, the unobserved DOFs named, ≤ 5° over the first 0.5 s.
+#[test]
+fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded() {
+    // Visible markers stay fitted to 0.1 mm (after weakly observed stretches the iteration can
+    // settle 10 µm off), unless a DOF held by the prior pushes another one to its limit.
+    let (gaps, _) = doublet_gaps(0.0, 0, 1e-4, 5e-3);
+    let mut failures = Vec::new();
+    for g in &gaps {
+        let labels = &g.labels;
+        if !g.flagged() {
+            if g.err_gap > 1.0 {
+                failures.push(format!("{labels:?}: full rank, {:.3} deg", g.err_gap));
+            }
+        } else {
+            assert!(!g.names.is_empty(), "{labels:?}: unobserved DOFs not named");
+            assert!(
+                g.err_gap < 45.0,
+                "{labels:?}: diverged ({:.1} deg, {:?})",
+                g.err_gap,
+                g.names
+            );
+            if g.err_judged > 5.0 {
+                failures.push(format!(
+                    "{labels:?}: {:.2} deg over {JUDGED_S} s ({:?})",
+                    g.err_judged, g.names
+                ));
+            }
+        }
+        // The two toes of a foot leave its ankle unobserved, and only it.
+        if labels == &["T01", "T02"] {
+            assert_eq!(g.names, ["q1_r_ankle_frontal", "q2_r_ankle_sagittal"]);
+        }
+        if labels == &["T11", "T12"] {
+            assert_eq!(g.names, ["q5_l_ankle_frontal", "q6_l_ankle_sagittal"]);
+        }
+        // Without the bottom and one top trunk marker the trunk yaw is unobserved.
+        if labels == &["T16", "T18"] || labels == &["T16", "T19"] {
+            assert!(
+                g.names.iter().any(|n| n == "q13_trunk_yaw"),
+                "{labels:?}: {:?}",
+                g.names
+            );
+        }
+    }
+    let deficient = gaps.iter().filter(|g| g.flagged()).count();
+    let within = gaps
+        .iter()
+        .filter(|g| g.flagged() && g.err_judged <= 5.0)
+        .count();
+    let (full_worst, deficient_worst, _) = class_maxima(&gaps);
     println!(
         "full rank: worst {full_worst:.3} deg; rank-deficient or weak: {within} of {deficient} \
          within 5 deg, worst {deficient_worst:.2} deg"
@@ -262,6 +346,45 @@ fn doublet_occlusions_full_rank_track_and_rank_deficient_are_named_and_bounded()
     assert!(
         failures.is_empty(),
         "issue 2's figures missed: {failures:#?}"
+    );
+}
+
+/// The same 78 doublets with 1 mm marker noise. Without the damping of weakly observed
+/// directions, hiding a toe or a knee let the foot or leg jump to its mirror configuration
+/// (15-75 degrees, one 180). Measured (seed 3): the same second without occlusion has a worst
+/// frame of 2.0 deg; full rank worst 3.35 deg; flagged: all but (T05 T06) within 5 deg over
+/// 0.5 s, that one 19.3 deg.
+#[test]
+fn doublet_occlusions_with_1_mm_noise_do_not_flip_to_a_mirror_configuration() {
+    let (gaps, floor) = doublet_gaps(0.001, 3, f64::INFINITY, f64::INFINITY);
+    let (full, flagged_judged, flagged_gap) = class_maxima(&gaps);
+    let flagged = gaps.iter().filter(|g| g.flagged()).count();
+    let within = gaps
+        .iter()
+        .filter(|g| g.flagged() && g.err_judged <= 5.0)
+        .count();
+    println!(
+        "1 mm noise: unoccluded {floor:.2} deg; full rank ({}) worst {full:.2} deg; flagged \
+         ({flagged}): {within} within 5 deg over {JUDGED_S} s, worst {flagged_judged:.2} deg, \
+         {flagged_gap:.2} deg over {GAP_S} s",
+        gaps.len() - flagged
+    );
+    for g in &gaps {
+        assert!(
+            g.err_gap < 45.0,
+            "{:?}: diverged ({:.1} deg)",
+            g.labels,
+            g.err_gap
+        );
+    }
+    assert!(full <= 4.0, "full rank: worst {full:.2} deg");
+    assert!(
+        within + 1 >= flagged,
+        "{within} of {flagged} flagged doublets within 5 deg"
+    );
+    assert!(
+        flagged_judged <= 25.0,
+        "flagged: worst {flagged_judged:.2} deg"
     );
 }
 
