@@ -14,7 +14,7 @@ use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 use bip_capture::plugin::{SourceState, SourceStatus};
-use bip_posture::DimensionMode;
+use bip_posture::{DimensionMode, PostureFlags};
 use bip_timeline::playhead::PlayheadCommand;
 use bip_timeline::plugin::{PlayheadMessage, SessionTimeline, TimelineKeys};
 use bip_timeline::ui::{PlotPanel, transport_bar};
@@ -361,6 +361,9 @@ fn solver_section(ui: &mut egui::Ui, shown: &Displayed, model: &MirrorModel) {
         ui.label("rank");
         ui.label(s.rank.to_string());
         ui.end_row();
+        ui.label("flags");
+        ui.label(flag_names(s.flags));
+        ui.end_row();
     });
     if s.unobserved != 0 {
         let names: Vec<&str> = (0..bip_model::NQ)
@@ -389,6 +392,34 @@ fn solver_section(ui: &mut egui::Ui, shown: &Displayed, model: &MirrorModel) {
         }
     });
     ui.separator();
+}
+
+/// The solver's flags of a frame in words.
+fn flag_names(flags: u32) -> String {
+    const NAMES: [(u32, &str); 12] = [
+        (PostureFlags::RANK_DEFICIENT, "rank-deficient"),
+        (PostureFlags::PRIOR_APPLIED, "prior held unobserved DOFs"),
+        (PostureFlags::MOTION_MATCHED, "motion-matched"),
+        (PostureFlags::HELD_PREDICTION, "too few markers: prediction held"),
+        (PostureFlags::NOT_CONVERGED, "not converged"),
+        (PostureFlags::BOUND_BLOCKED, "blocked at a bound"),
+        (PostureFlags::AT_LIMIT, "at a joint limit"),
+        (PostureFlags::COLD_START, "cold start"),
+        (PostureFlags::CALIBRATING, "calibrating"),
+        (PostureFlags::CALIBRATED, "calibrated"),
+        (PostureFlags::NON_FINITE_INPUT, "NaN/inf markers dropped"),
+        (PostureFlags::LABEL_MISMATCH, "labels do not fit the marker set"),
+    ];
+    let words: Vec<&str> = NAMES
+        .iter()
+        .filter(|(bit, _)| flags & bit != 0)
+        .map(|(_, name)| *name)
+        .collect();
+    if words.is_empty() {
+        "none".into()
+    } else {
+        words.join(", ")
+    }
 }
 
 fn display_section(ui: &mut egui::Ui, toggles: &mut SceneToggles, diagnostics: &DiagnosticsStore) {

@@ -77,7 +77,9 @@ impl Plugin for SessionPlugin {
             .init_resource::<Displayed>()
             .configure_sets(
                 Update,
-                SessionSystems::Store.before(TimelineSystems::Playhead),
+                SessionSystems::Store
+                    .after(TimelineSystems::Input)
+                    .before(TimelineSystems::Playhead),
             )
             .configure_sets(
                 Update,

@@ -122,6 +122,7 @@ pub fn summary(r: &SolveReport) -> SolveSummary {
         residual_max_m: r.residual_max_m as f32,
         solve_time_us: r.solve_time_us as f32,
         unobserved: r.null_dofs,
+        flags: r.flags.0,
         iterations: r.iterations.min(u16::MAX as u32) as u16,
         rank: r.rank.min(u8::MAX as u32) as u8,
         markers_used: r.markers_used.min(u8::MAX as u32) as u8,

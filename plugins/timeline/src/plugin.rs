@@ -23,10 +23,9 @@ pub struct TimelineKeys {
 /// Ordering of the timeline systems within `Update`.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TimelineSystems {
-    /// Keys turned into commands.
+    /// Keys turned into commands, and the commands applied.
     Input,
-    /// Commands applied and the playhead advanced: after this set, `current()` is the frame to
-    /// show this frame.
+    /// The playhead advanced: after this set, `current()` is the frame to show this frame.
     Playhead,
 }
 
@@ -42,11 +41,20 @@ impl Plugin for TimelinePlugin {
                 Update,
                 (TimelineSystems::Input, TimelineSystems::Playhead).chain(),
             )
-            .add_systems(Update, read_timeline_keys.in_set(TimelineSystems::Input))
+            // Commands act on the frame on screen when they were given, before this update's
+            // new frames are stored; the playhead advances (or follows the head) after.
             .add_systems(
                 Update,
-                (apply_playhead_commands, advance_playhead)
+                (
+                    read_timeline_keys,
+                    apply_playhead_commands.run_if(resource_exists::<SessionTimeline>),
+                )
                     .chain()
+                    .in_set(TimelineSystems::Input),
+            )
+            .add_systems(
+                Update,
+                advance_playhead
                     .in_set(TimelineSystems::Playhead)
                     .run_if(resource_exists::<SessionTimeline>),
             );

@@ -2,7 +2,7 @@
 //! solved, the posture and a summary of the solve.
 //!
 //! Storage is a list of fixed-size chunks (allocated once each, never moved or regrown), in
-//! `f32`: for 13 markers and 25 coordinates a frame costs 300 bytes, so an hour at 600 Hz fits
+//! `f32`: for 13 markers and 25 coordinates a frame costs 304 bytes, so an hour at 600 Hz fits
 //! in 650 MB. Postures may arrive later than raw frames (background solving of a recording), in
 //! frame order.
 
@@ -21,6 +21,8 @@ pub struct SolveSummary {
     pub solve_time_us: f32,
     /// Bit i set: coordinate i is not observed by the markers of this frame.
     pub unobserved: u32,
+    /// The solver's flags of the frame (`bip_posture::PostureFlags` bits).
+    pub flags: u32,
     pub iterations: u16,
     pub rank: u8,
     pub markers_used: u8,
