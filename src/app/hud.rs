@@ -400,7 +400,10 @@ fn flag_names(flags: u32) -> String {
         (PostureFlags::RANK_DEFICIENT, "rank-deficient"),
         (PostureFlags::PRIOR_APPLIED, "prior held unobserved DOFs"),
         (PostureFlags::MOTION_MATCHED, "motion-matched"),
-        (PostureFlags::HELD_PREDICTION, "too few markers: prediction held"),
+        (
+            PostureFlags::HELD_PREDICTION,
+            "too few markers: prediction held",
+        ),
         (PostureFlags::NOT_CONVERGED, "not converged"),
         (PostureFlags::BOUND_BLOCKED, "blocked at a bound"),
         (PostureFlags::AT_LIMIT, "at a joint limit"),
@@ -408,7 +411,10 @@ fn flag_names(flags: u32) -> String {
         (PostureFlags::CALIBRATING, "calibrating"),
         (PostureFlags::CALIBRATED, "calibrated"),
         (PostureFlags::NON_FINITE_INPUT, "NaN/inf markers dropped"),
-        (PostureFlags::LABEL_MISMATCH, "labels do not fit the marker set"),
+        (
+            PostureFlags::LABEL_MISMATCH,
+            "labels do not fit the marker set",
+        ),
     ];
     let words: Vec<&str> = NAMES
         .iter()
