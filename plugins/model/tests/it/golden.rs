@@ -4,8 +4,12 @@ use std::path::PathBuf;
 
 use bip_model::{Model, NQ, Q, standing};
 
+/// The shared data directory: `BIPMIRROR_DATA`, or `shared/data` beside the checkout.
 fn golden_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/golden/bip2000-fk.json")
+    std::env::var_os("BIPMIRROR_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"))
+        .join("golden/bip2000-fk.json")
 }
 
 fn golden_cases() -> Vec<(Q, Vec<(String, [f64; 3])>)> {
