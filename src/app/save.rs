@@ -123,18 +123,14 @@ pub fn open_session(
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let saved: SessionSettings = serde_json::from_str(&text)
         .map_err(|e| format!("{}: not a saved session: {e}", path.display()))?;
-    let set = match saved.marker_set.as_str() {
-        "report13" => MarkerSet::report13(model),
-        "all19" => MarkerSet::all19(model),
-        other => {
-            return Err(format!(
-                "{}: the session used the marker set `{other}`: open its .c3d with \
-                 `bipmirror view FILE.c3d --markers SET.ron`",
-                path.display()
-            )
-            .into());
-        }
-    };
+    let set = MarkerSet::builtin(&saved.marker_set, model).ok_or_else(|| {
+        format!(
+            "{}: the session used the marker set `{}`: open its .c3d with \
+             `bipmirror view FILE.c3d --markers SET.ron`",
+            path.display(),
+            saved.marker_set
+        )
+    })?;
     saved.solver.validate()?;
     let recording = bip_capture::files::read(&path.with_extension("c3d"), &Default::default())?;
     if recording.frames.len() != saved.frames {

@@ -54,11 +54,10 @@ pub struct SolveOptions {
 
 impl SolveOptions {
     pub fn marker_set(&self, model: &Model) -> Result<MarkerSet, CliError> {
-        Ok(match self.markers.as_str() {
-            "report13" => MarkerSet::report13(model),
-            "all19" => MarkerSet::all19(model),
-            path => MarkerSet::load(path, model)?,
-        })
+        match MarkerSet::builtin(&self.markers, model) {
+            Some(set) => Ok(set),
+            None => Ok(MarkerSet::load(&self.markers, model)?),
+        }
     }
 
     pub fn solver_config(&self) -> Result<SolverConfig, CliError> {

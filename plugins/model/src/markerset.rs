@@ -107,6 +107,15 @@ impl MarkerSet {
         Self::from_ron_str(ALL19_RON, model).expect("built-in all19 set fits this model")
     }
 
+    /// A built-in set by its name (`report13`, `all19`), `None` for any other name.
+    pub fn builtin(name: &str, model: &Model) -> Option<MarkerSet> {
+        match name {
+            "report13" => Some(MarkerSet::report13(model)),
+            "all19" => Some(MarkerSet::all19(model)),
+            _ => None,
+        }
+    }
+
     /// A set of model tags (0-based tag indices), labelled with the tag names, all required.
     pub fn from_tags(
         model: &Model,
