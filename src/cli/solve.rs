@@ -165,11 +165,10 @@ pub fn run(a: SolveArgs) -> CliResult {
 }
 
 fn marker_set(name: &str, model: &Model) -> Result<MarkerSet, Box<dyn std::error::Error>> {
-    Ok(match name {
-        "report13" => MarkerSet::report13(model),
-        "all19" => MarkerSet::all19(model),
-        path => MarkerSet::load(path, model)?,
-    })
+    match MarkerSet::builtin(name, model) {
+        Some(set) => Ok(set),
+        None => Ok(MarkerSet::load(name, model)?),
+    }
 }
 
 /// The solver settings of the options; the calibration window is at most the recording.
