@@ -13,6 +13,9 @@ pub struct UiCapture {
     pub keyboard: bool,
 }
 
+/// Height of the point the camera looks at: the middle of a standing BIP [m].
+const FOCUS_HEIGHT: f32 = 0.85;
+
 /// An orbit around `focus`.
 #[derive(Component, Debug, Clone, Copy)]
 pub struct OrbitCamera {
@@ -28,7 +31,7 @@ pub struct OrbitCamera {
 impl Default for OrbitCamera {
     fn default() -> Self {
         OrbitCamera {
-            focus: Vec3::new(0.0, 0.85, 0.0),
+            focus: Vec3::new(0.0, FOCUS_HEIGHT, 0.0),
             yaw: 0.85,
             pitch: 0.22,
             distance: 3.6,
@@ -114,14 +117,19 @@ fn control_camera(
     }
 }
 
-fn follow_subject(mut cams: Query<&mut OrbitCamera>, shown: Res<Displayed>) {
+/// Time constant of the camera's follow [s]: short enough that the subject stays in the middle
+/// of the view even at a few rendered frames per second.
+const FOLLOW_TIME_S: f32 = 0.15;
+
+fn follow_subject(mut cams: Query<&mut OrbitCamera>, shown: Res<Displayed>, time: Res<Time>) {
     if shown.index.is_none() {
         return;
     }
+    let pull = 1.0 - (-time.delta_secs() / FOLLOW_TIME_S).exp();
     for mut c in &mut cams {
         if c.follow {
-            let target = Vec3::new(shown.q[15] as f32, 0.85, shown.q[17] as f32);
-            c.focus = c.focus.lerp(target, 0.2);
+            let target = Vec3::new(shown.q[15] as f32, FOCUS_HEIGHT, shown.q[17] as f32);
+            c.focus = c.focus.lerp(target, pull);
         }
     }
 }

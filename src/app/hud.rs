@@ -9,10 +9,11 @@ use super::scene::SceneToggles;
 use super::session::{self, AppMode, Displayed, ReplaySession};
 use super::{LiveHandle, MirrorModel};
 use bevy::camera::Viewport;
+use bevy::camera::visibility::RenderLayers;
 use bevy::diagnostic::{DiagnosticsStore, FrameTimeDiagnosticsPlugin};
 use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
-use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
+use bevy_egui::{EguiContexts, EguiPrimaryContextPass, PrimaryEguiContext, egui};
 use bip_capture::plugin::{SourceState, SourceStatus};
 use bip_posture::{DimensionMode, PostureFlags};
 use bip_timeline::playhead::PlayheadCommand;
@@ -35,7 +36,7 @@ pub struct HudPlugin;
 impl Plugin for HudPlugin {
     fn build(&self, app: &mut App) {
         app.add_plugins(FrameTimeDiagnosticsPlugin::default())
-            .add_systems(Startup, init_hud)
+            .add_systems(Startup, (init_hud, spawn_ui_camera))
             .add_systems(PreUpdate, update_source_status)
             .add_systems(EguiPrimaryContextPass, draw_hud);
     }
@@ -53,6 +54,21 @@ fn init_hud(mut commands: Commands, model: Res<MirrorModel>) {
         message: String::new(),
         commands: Vec::new(),
     });
+}
+
+/// The camera egui draws with: the whole window, after the 3D camera, drawing nothing else. The
+/// egui screen is its viewport, so it must not be the 3D camera, whose viewport the panels shrink.
+fn spawn_ui_camera(mut commands: Commands) {
+    commands.spawn((
+        PrimaryEguiContext,
+        Camera2d,
+        RenderLayers::none(),
+        Camera {
+            order: 1,
+            clear_color: ClearColorConfig::None,
+            ..default()
+        },
+    ));
 }
 
 fn update_source_status(live: Option<Res<LiveHandle>>, mut status: ResMut<SourceStatus>) {
@@ -119,6 +135,7 @@ fn draw_hud(
         });
     let bottom = egui::Panel::bottom("timeline")
         .default_size(290.0)
+        .min_size(240.0)
         .resizable(true)
         .show(&mut root, |ui| {
             if let Some(t) = &timeline {
@@ -202,7 +219,7 @@ fn session_section(
             if let Some(e) = &r.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, e);
             }
-            if ui.button("● back to live").clicked() {
+            if ui.button("back to live").clicked() {
                 commands.queue(session::go_live);
             }
         }
@@ -261,7 +278,7 @@ fn session_section(
                 model.set = bip_model::MarkerSet::all19(&m);
             }
         });
-        if mode == AppMode::Replay && ui.button("⟳ solve again").clicked() {
+        if mode == AppMode::Replay && ui.button("solve again").clicked() {
             commands.queue(session::resolve_replay);
         }
     });
@@ -443,6 +460,6 @@ fn display_section(ui: &mut egui::Ui, toggles: &mut SceneToggles, diagnostics: &
         .and_then(|d| d.smoothed())
         .unwrap_or(0.0);
     ui.label(format!(
-        "app: {fps:.0} fps · keys: space ←/→ Home/End ↑/↓ L · F follow · 1/2/3 views"
+        "app: {fps:.0} fps · keys: space, arrows, Home/End, L · F follow · 1/2/3 views"
     ));
 }

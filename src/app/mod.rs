@@ -110,6 +110,12 @@ impl Plugin for MirrorRenderPlugin {
             }),
             ..default()
         }))
+        // The HUD spawns its own egui camera over the whole window (the 3D camera's viewport
+        // would otherwise become egui's screen).
+        .insert_resource(bevy_egui::EguiGlobalSettings {
+            auto_create_primary_context: false,
+            ..default()
+        })
         .add_plugins(bevy_egui::EguiPlugin::default())
         .add_plugins((
             scene::ScenePlugin,

@@ -58,7 +58,8 @@ impl Plugin for ScenePlugin {
                     draw_ground_grid,
                     draw_path,
                     draw_axes,
-                ),
+                )
+                    .after(super::session::SessionSystems::Show),
             );
     }
 }

@@ -27,7 +27,7 @@ pub fn transport_bar(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<Playh
         }
         if ui
             .button("⏪")
-            .on_hover_text("one frame back (←)")
+            .on_hover_text("one frame back (Left arrow)")
             .clicked()
         {
             out.push(PlayheadCommand::StepBack);
@@ -42,7 +42,7 @@ pub fn transport_bar(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<Playh
         }
         if ui
             .button("⏩")
-            .on_hover_text("one frame forward (→)")
+            .on_hover_text("one frame forward (Right arrow)")
             .clicked()
         {
             out.push(PlayheadCommand::StepForward);
@@ -52,7 +52,7 @@ pub fn transport_bar(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<Playh
         }
         if span.growing {
             let live = playhead.state() == PlayState::Following;
-            let text = egui::RichText::new("● LIVE").color(if live {
+            let text = egui::RichText::new("LIVE").strong().color(if live {
                 egui::Color32::RED
             } else {
                 egui::Color32::GRAY
@@ -102,14 +102,17 @@ pub fn transport_bar(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<Playh
         }
     });
     if let Some(mut i) = current {
-        ui.spacing_mut().slider_width = (ui.available_width() - 20.0).max(100.0);
-        let last = span.len.saturating_sub(1);
-        if ui
-            .add(egui::Slider::new(&mut i, 0..=last).show_value(false))
-            .changed()
-        {
-            out.push(PlayheadCommand::Seek(i));
-        }
+        // The scrub slider spans the panel; the widgets after it keep the normal slider width.
+        ui.scope(|ui| {
+            ui.spacing_mut().slider_width = (ui.available_width() - 20.0).max(100.0);
+            let last = span.len.saturating_sub(1);
+            if ui
+                .add(egui::Slider::new(&mut i, 0..=last).show_value(false))
+                .changed()
+            {
+                out.push(PlayheadCommand::Seek(i));
+            }
+        });
     }
 }
 
@@ -162,6 +165,17 @@ fn loop_controls(
     }
 }
 
+/// Colour of the `k`-th chosen joint's line, and of its name in the joint picker (the legend).
+fn line_colour(k: usize) -> egui::Color32 {
+    const COLOURS: [egui::Color32; 4] = [
+        egui::Color32::LIGHT_BLUE,
+        egui::Color32::LIGHT_RED,
+        egui::Color32::LIGHT_GREEN,
+        egui::Color32::GOLD,
+    ];
+    COLOURS[k % COLOURS.len()]
+}
+
 /// What the plots show, and their reusable point buffers.
 pub struct PlotPanel {
     /// Names of the plottable coordinates (index = coordinate).
@@ -196,13 +210,11 @@ impl PlotPanel {
         let range =
             store.index_at_time(t0).unwrap_or(0)..store.index_at_time(t1).map_or(0, |k| k + 1);
         self.joint_picker(ui);
-        let height = ((ui.available_height() - 10.0) / 3.0).max(40.0);
-        let colours = [
-            egui::Color32::LIGHT_BLUE,
-            egui::Color32::LIGHT_RED,
-            egui::Color32::LIGHT_GREEN,
-            egui::Color32::GOLD,
-        ];
+        let view = PlotView {
+            height: ((ui.available_height() - 10.0) / 3.0).max(40.0),
+            window: (t0, t1),
+            t_now,
+        };
         let mut lines = Vec::with_capacity(self.chosen.len());
         for (k, &q) in self.chosen.iter().enumerate() {
             store.series(Channel::Q(q), range.clone(), 800, &mut self.buffer);
@@ -216,45 +228,18 @@ impl PlotPanel {
                 .get(q)
                 .cloned()
                 .unwrap_or_else(|| format!("q{}", q + 1));
-            lines.push(Line::new(name, PlotPoints::from(deg)).color(colours[k % colours.len()]));
+            lines.push(Line::new(name, PlotPoints::from(deg)).color(line_colour(k)));
         }
-        self.plot(
-            ui,
-            "angles (°)",
-            height,
-            (t0, t1),
-            t_now,
-            lines,
-            timeline,
-            out,
-        );
+        view.plot(ui, "angle (°)", false, lines, timeline, out);
         store.series(Channel::ResidualRms, range.clone(), 800, &mut self.buffer);
         let mm: Vec<[f64; 2]> = self.buffer.iter().map(|p| [p[0], p[1] * 1000.0]).collect();
         let residual =
             Line::new("residual RMS (mm)", PlotPoints::from(mm)).color(egui::Color32::ORANGE);
-        self.plot(
-            ui,
-            "residual (mm)",
-            height,
-            (t0, t1),
-            t_now,
-            vec![residual],
-            timeline,
-            out,
-        );
+        view.plot(ui, "RMS (mm)", false, vec![residual], timeline, out);
         store.series(Channel::Rank, range, 800, &mut self.buffer);
         let rank =
             Line::new("rank", PlotPoints::from(self.buffer.clone())).color(egui::Color32::WHITE);
-        self.plot(
-            ui,
-            "rank",
-            height,
-            (t0, t1),
-            t_now,
-            vec![rank],
-            timeline,
-            out,
-        );
+        view.plot(ui, "rank", true, vec![rank], timeline, out);
     }
 
     fn joint_picker(&mut self, ui: &mut egui::Ui) {
@@ -263,7 +248,8 @@ impl PlotPanel {
             let mut remove = None;
             for (k, &q) in self.chosen.iter().enumerate() {
                 let name = self.q_names.get(q).map_or("?", String::as_str);
-                if ui.small_button(format!("{name} ×")).clicked() {
+                let chip = egui::RichText::new(format!("{name} ×")).color(line_colour(k));
+                if ui.small_button(chip).clicked() {
                     remove = Some(k);
                 }
             }
@@ -286,20 +272,31 @@ impl PlotPanel {
             );
         });
     }
+}
 
+/// The time window the stacked plots share.
+struct PlotView {
+    height: f32,
+    window: (f64, f64),
+    t_now: f64,
+}
+
+impl PlotView {
+    /// One plot of `lines` over the window with the playhead; a click seeks. Only the bottom
+    /// plot (`time_axis`) draws the time axis.
     fn plot(
         &self,
         ui: &mut egui::Ui,
         id: &str,
-        height: f32,
-        (t0, t1): (f64, f64),
-        t_now: f64,
+        time_axis: bool,
         lines: Vec<Line<'static>>,
         timeline: &Timeline,
         out: &mut Vec<PlayheadCommand>,
     ) {
-        let response = Plot::new(id)
-            .height(height)
+        let ((t0, t1), t_now) = (self.window, self.t_now);
+        let plot = Plot::new(id)
+            .height(self.height)
+            .show_axes([time_axis, true])
             .y_axis_label(id)
             .y_axis_min_width(40.0)
             .link_axis("timeline-plots", [true, false])
@@ -308,20 +305,75 @@ impl PlotPanel {
             .allow_zoom(false)
             .allow_scroll(false)
             .allow_boxed_zoom(false)
-            .allow_double_click_reset(false)
-            .show(ui, move |plot_ui| {
-                plot_ui.set_plot_bounds_x(t0..=t1);
-                for line in lines {
-                    plot_ui.line(line);
-                }
-                plot_ui.vline(VLine::new("playhead", t_now).color(egui::Color32::RED));
-                plot_ui.pointer_coordinate()
-            });
+            .allow_double_click_reset(false);
+        let response = plot.show(ui, move |plot_ui| {
+            plot_ui.set_plot_bounds_x(t0..=t1);
+            for line in lines {
+                plot_ui.line(line);
+            }
+            plot_ui.vline(VLine::new("playhead", t_now).color(egui::Color32::RED));
+            plot_ui.pointer_coordinate()
+        });
         if response.response.clicked()
             && let Some(p) = response.inner
             && let Some(k) = timeline.store.index_at_time(p.x)
         {
             out.push(PlayheadCommand::Seek(k));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::SolveSummary;
+    use nalgebra::Point3;
+    use std::sync::Arc;
+
+    /// Lays the transport bar and the plots out in a `width`-wide screen; returns the right
+    /// edge of what they drew.
+    fn lay_out(width: f32, timeline: &Timeline) -> f32 {
+        let ctx = egui::Context::default();
+        let mut panel = PlotPanel::new((0..7).map(|i| format!("q{i}")).collect(), vec![2, 3, 6]);
+        let mut right = 0.0;
+        for _ in 0..3 {
+            let input = egui::RawInput {
+                screen_rect: Some(egui::Rect::from_min_size(
+                    egui::Pos2::ZERO,
+                    egui::vec2(width, 400.0),
+                )),
+                ..Default::default()
+            };
+            let _ = ctx.run_ui(input, |ui| {
+                let mut out = Vec::new();
+                transport_bar(ui, timeline, &mut out);
+                panel.show(ui, timeline, &mut out);
+                right = ui.min_rect().right();
+            });
+        }
+        right
+    }
+
+    #[test]
+    fn transport_bar_and_plots_stay_within_the_panel() {
+        let labels: Arc<[String]> = vec!["A".to_string()].into();
+        let mut t = Timeline::recording(labels, 7, 100.0);
+        for i in 0..2000 {
+            let time = i as f64 * 0.01;
+            t.store
+                .push_frame(time, i, 0, &[Some(Point3::origin())])
+                .unwrap();
+            t.store
+                .push_posture(&[time.sin(); 7], SolveSummary::default())
+                .unwrap();
+        }
+        t.apply(PlayheadCommand::Seek(1500));
+        for width in [700.0, 1000.0] {
+            let right = lay_out(width, &t);
+            assert!(
+                right <= width + 1.0,
+                "drawn to x = {right} in a {width} px panel"
+            );
         }
     }
 }
