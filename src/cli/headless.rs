@@ -42,6 +42,10 @@ struct RunReport {
     solve_p99_us: f64,
     iterations_mean: f64,
     max_queue: usize,
+    /// Frames solved before the calibrated body dimensions took over (calibrated mode).
+    calibrated_after_frames: Option<u64>,
+    /// Body dimensions at the end: hip half-width, femur, tibia, ankle height (mm).
+    dims_mm: Option<[f64; 4]>,
     /// Heap held by the timeline store per frame (chunks are allocated 8192 frames at a time).
     store_bytes_per_frame: f64,
     /// The same once chunks are full (what long sessions converge to).
@@ -117,6 +121,13 @@ pub fn run(a: RunArgs) -> CliResult {
             stats.iterations as f64 / stats.solved as f64
         },
         max_queue: stats.max_queue,
+        calibrated_after_frames: stats.calibrated_after,
+        dims_mm: store.as_ref().and_then(|s| {
+            let q = s.posture(s.solved().checked_sub(1)?)?.q;
+            Some(std::array::from_fn(|k| {
+                f64::from(q[bip_model::DIMS_START + k]) * 1000.0
+            }))
+        }),
         store_bytes_per_frame: store
             .as_ref()
             .map_or(0.0, |s| s.heap_bytes() as f64 / s.len().max(1) as f64),
@@ -153,6 +164,15 @@ fn print_report(r: &RunReport) {
         "solver            mean {:.0} µs, p99 {:.0} µs, {:.1} iterations, queue ≤ {}",
         r.solve_mean_us, r.solve_p99_us, r.iterations_mean, r.max_queue
     );
+    let dims = r.dims_mm.map_or("n/a".to_string(), |d| {
+        format!("{:.1} / {:.1} / {:.1} / {:.1} mm", d[0], d[1], d[2], d[3])
+    });
+    let calibrated = r
+        .calibrated_after_frames
+        .map_or("not calibrated".to_string(), |n| {
+            format!("calibrated after {n} frames")
+        });
+    println!("dimensions        {dims} (hip, femur, tibia, ankle), {calibrated}");
     let rss = r
         .rss_growth_bytes_per_frame
         .map_or("n/a".to_string(), |b| format!("{b:.0}"));

@@ -1,22 +1,24 @@
 //! The live pipeline without Bevy, shared by the window and `run --headless`: a [`source`] of
 //! marker frames, a solver thread that solves each frame the moment it arrives, and the
-//! statistics of the path (latency from arrival to posture, solve time, queue depth).
+//! statistics of the path (latency from arrival to posture, solve time, queue depth). The
+//! calibration of the body dimensions runs on a thread of its own, so no frame waits for it.
 
 pub mod background;
 pub mod histogram;
 pub mod source;
+pub mod wait;
 
 use bip_capture::MarkerFrame;
 use bip_model::{MarkerSet, Model};
-use bip_posture::{Posture, SolveReport, Solver, SolverConfig};
+use bip_posture::{CalibrationDone, Posture, PostureFlags, SolveReport, Solver, SolverConfig};
 use bip_timeline::store::SolveSummary;
-use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, unbounded};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded, unbounded};
 use histogram::Histogram;
 use source::{Source, SourceError, SourceSpec};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// What the pipeline measured so far.
 #[derive(Clone, Default)]
@@ -31,6 +33,8 @@ pub struct PipelineStats {
     pub max_queue: usize,
     /// Solver iterations summed (for the mean).
     pub iterations: u64,
+    /// Frames solved before the calibrated body dimensions took over (calibrated mode).
+    pub calibrated_after: Option<u64>,
 }
 
 /// A running source plus its solver thread.
@@ -93,14 +97,31 @@ fn solve_loop(
     stats: &Mutex<PipelineStats>,
     stop: &AtomicBool,
 ) {
+    solver.defer_calibration(true);
+    let (calibrated_tx, calibrated) = bounded::<CalibrationDone>(1);
+    let mut last = Instant::now();
     while !stop.load(Ordering::Relaxed) {
-        let arrival = match rx.recv_timeout(Duration::from_millis(50)) {
+        let arrival = match wait::next(&rx, last, Duration::from_millis(50)) {
             Ok(a) => a,
             Err(RecvTimeoutError::Timeout) => continue,
             Err(RecvTimeoutError::Disconnected) => break,
         };
+        last = Instant::now();
+        if let Ok(done) = calibrated.try_recv() {
+            solver.finish_calibration(done);
+        }
         let queued = rx.len();
         let posture = solver.solve(&arrival.frame);
+        if let Some(job) = solver.take_calibration_job() {
+            let tx = calibrated_tx.clone();
+            // If no thread can be started the dimensions stay estimated frame by frame.
+            let _ = std::thread::Builder::new()
+                .name("calibration".into())
+                .spawn(move || {
+                    lowest_priority();
+                    tx.send(job.run())
+                });
+        }
         if tx.send((arrival.frame, posture)).is_err() {
             break;
         }
@@ -112,7 +133,18 @@ fn solve_loop(
         s.iterations += posture.report.iterations as u64;
         s.not_converged += u64::from(!posture.report.converged);
         s.max_queue = s.max_queue.max(queued);
+        if posture.report.flags.contains(PostureFlags::CALIBRATED) {
+            s.calibrated_after = Some(s.solved);
+        }
     }
+}
+
+/// Gives the calling thread the lowest priority (nice 19), for background work that must not
+/// take a core from the frame path.
+fn lowest_priority() {
+    // On Linux the nice value is per thread, and "process 0" is the calling thread.
+    #[cfg(target_os = "linux")]
+    let _ = rustix::process::setpriority_process(None, 19);
 }
 
 /// What the timeline keeps of a solver report.

@@ -172,10 +172,12 @@ fn forward_tracker(
 ) {
     let frames = tracker.frames().clone();
     let mut last_stats = Instant::now();
+    let mut last_frame = Instant::now();
     while !stop.load(Ordering::Relaxed) {
-        match frames.recv_timeout(Duration::from_millis(50)) {
+        match super::wait::next(&frames, last_frame, Duration::from_millis(50)) {
             Ok(frame) => {
                 let at = Instant::now();
+                last_frame = at;
                 if tx.try_send(Arrival { frame, at }).is_err() {
                     counters.dropped.fetch_add(1, Ordering::Relaxed);
                 }

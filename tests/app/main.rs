@@ -256,3 +256,53 @@ fn a_saved_session_opens_again_with_its_frames_and_settings() {
     let err = open_session(&dir.path().join("other.json"), &model).expect_err("no other.c3d");
     assert!(err.to_string().contains("other.c3d"), "{err}");
 }
+
+#[test]
+fn the_live_pipeline_streams_the_emulated_tracker_and_calibrates_without_losing_a_frame() {
+    use bipmirror::pipeline::LivePipeline;
+    use bipmirror::pipeline::source::SourceSpec;
+    let model = Model::bip2000();
+    let subject = SubjectConfig {
+        noise_std_m: 0.0005,
+        ..SubjectConfig::default()
+    };
+    let truth = Subject::new(model.clone(), subject.clone())
+        .expect("subject")
+        .truth(0);
+    let cfg = SolverConfig {
+        dims: DimensionMode::Calibrated { window_frames: 300 },
+        ..SolverConfig::default()
+    };
+    let set = MarkerSet::report13(&model);
+    let pipeline =
+        LivePipeline::start(SourceSpec::Emulated(subject), model, set, cfg).expect("pipeline");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let (mut frames, mut last_no, mut dims) = (0u64, None, [0.0; 4]);
+    while Instant::now() < deadline && (frames < 900 || pipeline.stats().calibrated_after.is_none())
+    {
+        let Ok((frame, posture)) = pipeline.solved.recv_timeout(Duration::from_millis(100)) else {
+            continue;
+        };
+        assert!(last_no < Some(frame.frame_no), "frames out of order");
+        last_no = Some(frame.frame_no);
+        assert!(posture.q.iter().all(|v| v.is_finite()));
+        dims.copy_from_slice(&posture.q[bip_model::DIMS_START..]);
+        frames += 1;
+    }
+    let stats = pipeline.stats();
+    let after = stats.calibrated_after.expect("calibrated within a minute");
+    assert!(
+        after >= 300,
+        "calibrated after {after} frames, before its window was full"
+    );
+    assert_eq!(pipeline.source.counters.lost(), 0);
+    for k in 0..4 {
+        let err = (dims[k] - truth[bip_model::DIMS_START + k]).abs();
+        assert!(
+            err < 0.002,
+            "dimension {k}: {} against {}",
+            dims[k],
+            truth[bip_model::DIMS_START + k]
+        );
+    }
+}

@@ -9,7 +9,10 @@
 //! Alternating poses and dimensions converges slowly because they are strongly coupled (femur
 //! length against knee and hip angles). Joint bounds are enforced by projecting the steps;
 //! offsets get a weak ridge toward zero so a gauge freedom (a marker offset that the pose can
-//! absorb) stays pinned. Runs once, so it may allocate.
+//! absorb) stays pinned. Runs once, so it may allocate; a live solver can hand it to another
+//! thread as a [`CalibrationJob`] so the frame loop does not wait for it.
+
+use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector, Point3, SMatrix, SVector, Vector3};
 
@@ -38,6 +41,61 @@ pub struct Calibration {
     /// RMS marker residual over the window with the initial and the calibrated parameters [m].
     pub rms_before_m: f64,
     pub rms_m: f64,
+}
+
+/// A calibration taken out of the frame loop ([`crate::Solver::defer_calibration`]): run it
+/// anywhere, then give what it returns to [`crate::Solver::finish_calibration`].
+#[derive(Clone, Debug)]
+pub struct CalibrationJob {
+    model: Arc<Model>,
+    points: Vec<BodyPoint>,
+    offset_markers: Vec<usize>,
+    window: Window,
+    bounds: [Bounds; NQ],
+    cfg: SolverConfig,
+}
+
+/// What a [`CalibrationJob`] found, and its window (whose buffers go back to the solver).
+#[derive(Debug)]
+pub struct CalibrationDone {
+    pub result: Result<Calibration, SolverError>,
+    pub(crate) window: Window,
+}
+
+impl CalibrationJob {
+    pub(crate) fn new(
+        model: Arc<Model>,
+        points: Vec<BodyPoint>,
+        offset_markers: Vec<usize>,
+        window: Window,
+        bounds: [Bounds; NQ],
+        cfg: SolverConfig,
+    ) -> Self {
+        CalibrationJob {
+            model,
+            points,
+            offset_markers,
+            window,
+            bounds,
+            cfg,
+        }
+    }
+
+    /// Runs [`calibrate`] on the job's window.
+    pub fn run(self) -> CalibrationDone {
+        let result = calibrate(
+            &self.model,
+            &self.points,
+            &self.offset_markers,
+            &self.window,
+            &self.bounds,
+            &self.cfg,
+        );
+        CalibrationDone {
+            result,
+            window: self.window,
+        }
+    }
 }
 
 /// Frames collected for the calibration: observed markers and the poses solved freely.

@@ -51,7 +51,7 @@ pub mod report;
 pub mod solver;
 pub mod study;
 
-pub use calibration::Calibration;
+pub use calibration::{Calibration, CalibrationDone, CalibrationJob};
 pub use config::{DimensionMode, SolverConfig, SolverError};
 pub use observability::{Analysis, Observability};
 pub use report::{N_SINGULAR, Posture, PostureFlags, SolveReport};

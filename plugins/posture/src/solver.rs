@@ -43,7 +43,7 @@ use bip_model::{
 };
 
 use crate::angles::{PELVIS_ROTATIONS, difference, is_rotation, wrap_q};
-use crate::calibration::{Calibration, Window, calibrate, user_markers};
+use crate::calibration::{Calibration, CalibrationDone, CalibrationJob, Window, user_markers};
 use crate::cold_start::align_pelvis;
 use crate::config::{DimensionMode, SolverConfig, SolverError};
 use crate::gauss_newton::{GaussNewton, Observations, Outcome, Prior, Settings};
@@ -62,6 +62,9 @@ enum Dims {
     Free,
     /// Calibrated mode, filling the window.
     Collecting(Window),
+    /// Calibrated mode, the full window out as a [`CalibrationJob`]: estimated on every frame
+    /// meanwhile.
+    Pending,
     /// Calibrated and held fixed.
     Fixed,
 }
@@ -107,6 +110,11 @@ pub struct Solver {
     dims_value: [f64; 4],
     dims: Dims,
     calibration: Option<Calibration>,
+    /// Hand the calibration out as a job instead of running it in `solve`.
+    defer_calibration: bool,
+    job: Option<CalibrationJob>,
+    /// A deferred calibration was applied: the next report says so.
+    announce_calibration: bool,
 }
 
 impl Solver {
@@ -175,6 +183,9 @@ impl Solver {
             dims_value: NOMINAL_DIMS,
             dims,
             calibration: None,
+            defer_calibration: false,
+            job: None,
+            announce_calibration: false,
         })
     }
 
@@ -517,6 +528,9 @@ impl Solver {
     /// In `Calibrated` mode: stores the frame in the window and, once it is full, fits the
     /// body dimensions (and user-marker offsets) and holds them fixed from then on.
     fn collect_for_calibration(&mut self, q: &Q, flags: &mut PostureFlags) {
+        if std::mem::take(&mut self.announce_calibration) {
+            flags.insert(PostureFlags::CALIBRATED);
+        }
         let Dims::Collecting(window) = &mut self.dims else {
             return;
         };
@@ -525,36 +539,66 @@ impl Solver {
         if !window.is_full() {
             return;
         }
+        let Dims::Collecting(window) = std::mem::replace(&mut self.dims, Dims::Pending) else {
+            unreachable!("matched above");
+        };
         let offsets = if self.cfg.calibrate_offsets {
             user_markers(&self.model, &self.points)
         } else {
             Vec::new()
         };
-        match calibrate(
-            &self.model,
-            &self.points,
-            &offsets,
+        let job = CalibrationJob::new(
+            self.model.clone(),
+            self.points.clone(),
+            offsets,
             window,
-            &self.bounds,
-            &self.cfg,
-        ) {
+            self.bounds,
+            self.cfg.clone(),
+        );
+        if self.defer_calibration {
+            self.job = Some(job);
+        } else if self.finish_calibration(job.run()) {
+            self.announce_calibration = false;
+            flags.insert(PostureFlags::CALIBRATED);
+        }
+    }
+
+    /// In `Calibrated` mode, whether the calibration waits to be taken with
+    /// [`Solver::take_calibration_job`] (a live loop runs it on another thread and keeps
+    /// solving with estimated dimensions meanwhile) instead of running inside the `solve` whose
+    /// frame fills the window, which then takes as long as the calibration.
+    pub fn defer_calibration(&mut self, defer: bool) {
+        self.defer_calibration = defer;
+    }
+
+    /// The calibration to run, once a deferred window is full.
+    pub fn take_calibration_job(&mut self) -> Option<CalibrationJob> {
+        self.job.take()
+    }
+
+    /// Applies a calibration's outcome; true if the dimensions are now calibrated. Without a
+    /// usable calibration (too few good frames) the window starts filling again.
+    pub fn finish_calibration(&mut self, done: CalibrationDone) -> bool {
+        match done.result {
             Ok(c) => {
-                for (k, &i) in offsets.iter().enumerate() {
-                    self.points[i] = self.points[i].offset_by(c.offsets[k].1);
+                for &(i, offset) in &c.offsets {
+                    self.points[i] = self.points[i].offset_by(offset);
                 }
                 self.dims_value = c.dims;
                 self.predictor.set_dims(&c.dims);
                 // The residuals so far measured the model before calibration, not the noise.
                 self.noise = None;
                 self.calibration = Some(c);
-                flags.insert(PostureFlags::CALIBRATED);
+                self.dims = Dims::Fixed;
+                self.announce_calibration = true;
+                true
             }
             Err(_) => {
-                // Not enough usable frames yet: keep estimating freely and try again later.
+                let mut window = done.window;
                 window.clear();
-                return;
+                self.dims = Dims::Collecting(window);
+                false
             }
         }
-        self.dims = Dims::Fixed;
     }
 }

@@ -127,6 +127,46 @@ fn one_millimetre_noise_gives_small_angle_errors_and_calibrated_dimensions() {
     assert_eq!(solver.dims(), c.dims);
 }
 
+#[test]
+fn a_deferred_calibration_finds_what_the_inline_one_finds_while_frames_go_on() {
+    let mut s = subject(SubjectConfig {
+        noise_std_m: 0.0005,
+        seed: 11,
+        ..SubjectConfig::default()
+    });
+    let cfg = SolverConfig {
+        dims: DimensionMode::Calibrated { window_frames: 200 },
+        ..SolverConfig::default()
+    };
+    let (mut inline, mut deferred) = (solver(cfg.clone()), solver(cfg));
+    deferred.defer_calibration(true);
+    let mut job = None;
+    for i in 0..200 {
+        let frame = s.frame(i);
+        inline.solve(&frame);
+        let p = deferred.solve(&frame);
+        assert!(p.report.flags.contains(PostureFlags::CALIBRATING));
+        job = job.or(deferred.take_calibration_job());
+    }
+    let expected = inline.calibration().expect("inline calibration").clone();
+    let job = job.expect("the window's last frame hands the job out");
+    assert!(deferred.calibration().is_none() && deferred.take_calibration_job().is_none());
+    // Frames solved while the job runs elsewhere: dimensions estimated, not calibrating.
+    for i in 200..230 {
+        let p = deferred.solve(&s.frame(i));
+        assert!(p.report.converged && p.q.iter().all(|v| v.is_finite()));
+        assert!(!p.report.flags.contains(PostureFlags::CALIBRATING));
+    }
+    assert!(deferred.finish_calibration(job.run()));
+    assert_eq!(deferred.calibration(), Some(&expected));
+    assert_eq!(deferred.dims(), expected.dims);
+    let p = deferred.solve(&s.frame(230));
+    assert!(p.report.flags.contains(PostureFlags::CALIBRATED));
+    assert_eq!(&p.q[DIMS_START..], &expected.dims[..]);
+    let p = deferred.solve(&s.frame(231));
+    assert!(!p.report.flags.contains(PostureFlags::CALIBRATED));
+}
+
 /// One doublet of the report's 13 markers hidden for [`GAP_S`] after [`GAP_START_S`] of walking.
 struct DoubletGap {
     labels: [String; 2],
