@@ -127,6 +127,7 @@ fn draw_hud(
                     *mode.get(),
                     replay.as_deref(),
                     &mut model,
+                    has_live_source(&status),
                 );
                 source_section(ui, &status, *mode.get(), replay.as_deref());
                 solver_section(ui, &shown, &model);
@@ -204,6 +205,7 @@ fn session_section(
     mode: AppMode,
     replay: Option<&ReplaySession>,
     model: &mut MirrorModel,
+    has_live: bool,
 ) {
     ui.heading("Session");
     match (mode, replay) {
@@ -219,7 +221,7 @@ fn session_section(
             if let Some(e) = &r.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, e);
             }
-            if ui.button("back to live").clicked() {
+            if has_live && ui.button("back to live").clicked() {
                 commands.queue(session::go_live);
             }
         }
@@ -305,6 +307,11 @@ fn session_section(
     ui.separator();
 }
 
+/// Whether the app was started on a live source (it keeps capturing while a recording is shown).
+fn has_live_source(status: &SourceStatus) -> bool {
+    !status.name.is_empty()
+}
+
 fn source_section(
     ui: &mut egui::Ui,
     status: &SourceStatus,
@@ -321,11 +328,15 @@ fn source_section(
         SourceState::Ended => ("ended", egui::Color32::GRAY),
         SourceState::Reconnecting => ("reconnecting", egui::Color32::LIGHT_RED),
     };
-    ui.label(if status.name.is_empty() {
-        "no live source"
-    } else {
-        status.name.as_str()
-    });
+    if !has_live_source(status) {
+        ui.label("no live source (a recording opened with `view`)");
+        ui.separator();
+        return;
+    }
+    if mode == AppMode::Replay {
+        ui.label("live capture, still recording in the background:");
+    }
+    ui.label(status.name.as_str());
     egui::Grid::new("source").num_columns(2).show(ui, |ui| {
         ui.label("state");
         ui.colored_label(colour, state);

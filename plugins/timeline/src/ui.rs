@@ -298,7 +298,7 @@ impl PlotView {
             .height(self.height)
             .show_axes([time_axis, true])
             .y_axis_label(id)
-            .y_axis_min_width(40.0)
+            .y_axis_min_width(64.0)
             .link_axis("timeline-plots", [true, false])
             .link_cursor("timeline-plots", [true, false])
             .allow_drag(false)
