@@ -25,6 +25,7 @@ use bip_timeline::plugin::TimelinePlugin;
 use std::error::Error;
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::PoisonError;
 
 /// What the window opens with.
 pub enum Launch {
@@ -135,6 +136,7 @@ impl Plugin for MirrorRenderPlugin {
 /// Opens the window on `launch` and runs until it is closed.
 pub fn run(launch: Launch, screenshot: Option<ScreenshotPlan>) -> Result<(), Box<dyn Error>> {
     let mut app = App::new();
+    let mut live_stats = None;
     match launch {
         Launch::Live {
             spec,
@@ -143,6 +145,7 @@ pub fn run(launch: Launch, screenshot: Option<ScreenshotPlan>) -> Result<(), Box
             cfg,
         } => {
             let pipeline = LivePipeline::start(spec, model.clone(), set.clone(), cfg)?;
+            live_stats = Some(pipeline.stats.clone());
             app.add_plugins(MirrorRenderPlugin { screenshot })
                 .add_plugins(MirrorCorePlugin {
                     model: MirrorModel { model, set, cfg },
@@ -173,7 +176,19 @@ pub fn run(launch: Launch, screenshot: Option<ScreenshotPlan>) -> Result<(), Box
                 });
         }
     }
-    match app.run() {
+    let exit = app.run();
+    if let Some(stats) = live_stats {
+        // What the pipeline did while the window was open (the window's own `run --headless`).
+        let s = stats.lock().unwrap_or_else(PoisonError::into_inner);
+        eprintln!(
+            "bipmirror: live pipeline: {} frames solved, latency arrival → posture p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+            s.solved,
+            s.latency.quantile(0.5),
+            s.latency.quantile(0.99),
+            s.latency.max()
+        );
+    }
+    match exit {
         AppExit::Success => Ok(()),
         AppExit::Error(code) => Err(format!("the window exited with code {code}").into()),
     }

@@ -5,6 +5,7 @@
 
 pub mod background;
 pub mod histogram;
+pub mod priority;
 pub mod source;
 pub mod wait;
 
@@ -118,7 +119,7 @@ fn solve_loop(
             let _ = std::thread::Builder::new()
                 .name("calibration".into())
                 .spawn(move || {
-                    lowest_priority();
+                    priority::background();
                     tx.send(job.run())
                 });
         }
@@ -137,14 +138,6 @@ fn solve_loop(
             s.calibrated_after = Some(s.solved);
         }
     }
-}
-
-/// Gives the calling thread the lowest priority (nice 19), for background work that must not
-/// take a core from the frame path.
-fn lowest_priority() {
-    // On Linux the nice value is per thread, and "process 0" is the calling thread.
-    #[cfg(target_os = "linux")]
-    let _ = rustix::process::setpriority_process(None, 19);
 }
 
 /// What the timeline keeps of a solver report.
