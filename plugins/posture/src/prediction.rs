@@ -7,6 +7,12 @@
 //! acceleration is dropped and the velocity decays with a time constant, as on frames that only
 //! held the prediction, so an unobserved DOF keeps going where it was heading for a moment and
 //! then stops instead of drifting away. Body dimensions are never extrapolated.
+//!
+//! A held frame (too few markers, e.g. the empty frames a recorder writes for frames a device
+//! skipped) is not a measurement: the prediction stays anchored on the last solved posture, and
+//! the next velocity is measured from it across the held frames. Differencing against held
+//! predictions instead feeds each prediction's error back into the next one, which diverges
+//! when every other frame is empty.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -23,14 +29,17 @@ pub enum Start {
     Warm,
 }
 
-/// State of the predictor: the last posture, its velocity and acceleration.
+/// State of the predictor: the last solved posture, its velocity and acceleration.
 #[derive(Clone, Debug, Default)]
 pub struct Predictor {
     last: Option<(f64, Q)>,
     velocity: [f64; NQ],
     acceleration: [f64; NQ],
-    /// Whether `velocity` was estimated from two solved frames (needed for an acceleration).
+    /// Whether `velocity` was measured between the last two solved frames, with no frame held
+    /// since (needed for an acceleration).
     has_velocity: bool,
+    /// Time up to which the velocity has decayed on held frames.
+    decayed_to: f64,
 }
 
 impl Predictor {
@@ -67,6 +76,7 @@ impl Predictor {
     /// held by the prior on this frame: there the acceleration is dropped and the velocity
     /// decays by `exp(−dt/τ)`.
     pub fn update(&mut self, t: f64, q: &Q, unobserved: Option<&SMatrix<f64, NQ, NQ>>, tau_s: f64) {
+        let mut measured = false;
         if let Some((t_last, q_last)) = self.last {
             let dt = t - t_last;
             if dt.is_finite() && dt > 0.0 {
@@ -88,23 +98,27 @@ impl Predictor {
                 }
                 self.velocity = velocity;
                 self.acceleration = acceleration;
-                self.has_velocity = true;
+                measured = true;
             }
         }
+        self.has_velocity = measured;
         self.last = Some((t, *q));
+        self.decayed_to = t;
     }
 
-    /// Records a frame that only held the prediction `q`: no acceleration, the velocity decays.
-    pub fn hold(&mut self, t: f64, q: &Q, tau_s: f64) {
-        if let Some((t_last, _)) = self.last {
-            let dt = (t - t_last).max(0.0);
+    /// Records a frame at `t` that only held the prediction: no acceleration, the velocity
+    /// decays, and the next frames are still predicted from the last solved posture.
+    pub fn hold(&mut self, t: f64, tau_s: f64) {
+        if self.last.is_some() {
+            let dt = (t - self.decayed_to).max(0.0);
             let keep = (-dt / tau_s).exp();
             for v in &mut self.velocity {
                 *v *= keep;
             }
+            self.decayed_to = self.decayed_to.max(t);
         }
         self.acceleration = [0.0; NQ];
-        self.last = Some((t, *q));
+        self.has_velocity = false;
     }
 
     /// Replaces the body dimensions of the stored posture (after a calibration).
@@ -131,7 +145,7 @@ mod tests {
         p.update(0.01, &q, None, 0.05);
         assert_eq!(p.predict(0.02, 0.5, &mut out), Start::Warm);
         assert!((out[3] - 0.02).abs() < 1e-12 && out[22] == 0.5);
-        p.hold(0.02, &out, 0.05);
+        p.hold(0.02, 0.05);
         let mut next = [0.0; NQ];
         p.predict(0.03, 0.5, &mut next);
         let step = next[3] - out[3];

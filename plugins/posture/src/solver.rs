@@ -281,8 +281,7 @@ impl Solver {
         };
         if !self.labels_ok || n_visible < self.cfg.min_markers {
             flags.insert(PostureFlags::HELD_PREDICTION | PostureFlags::NOT_CONVERGED);
-            self.predictor
-                .hold(frame.time, &pred, self.cfg.velocity_decay_s);
+            self.predictor.hold(frame.time, self.cfg.velocity_decay_s);
             let report = SolveReport {
                 markers_used: n_visible as u32,
                 unknowns: free.iter().filter(|f| **f).count() as u32,

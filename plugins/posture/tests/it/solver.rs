@@ -677,3 +677,31 @@ fn calibration_recovers_user_marker_offsets() {
     let r = last.expect("solved").report;
     assert!(r.residual_max_m < 0.002, "{r:?}");
 }
+
+#[test]
+fn empty_frames_between_the_frames_of_a_recording_do_not_throw_the_solve_off() {
+    // What `record` writes when a paced device skipped frames: every other frame empty.
+    let mut s = subject(SubjectConfig::default());
+    let mut solver = solver(SolverConfig::default());
+    let mut worst = (0.0f64, 0);
+    for i in 0..1200 {
+        let mut frame = s.frame(i);
+        if i % 2 == 1 {
+            frame = MarkerFrame::empty(frame.labels.clone(), frame.time, frame.frame_no);
+        }
+        let p = solver.solve(&frame);
+        assert!(p.q.iter().all(|v| v.is_finite()));
+        if i % 2 == 0 && i > 0 {
+            assert!(p.report.converged, "frame {i}: {:?}", p.report);
+            if p.report.residual_max_m > worst.0 {
+                worst = (p.report.residual_max_m, i);
+            }
+        }
+    }
+    assert!(
+        worst.0 < 1e-6,
+        "largest residual {:.3e} m on frame {}",
+        worst.0,
+        worst.1
+    );
+}
