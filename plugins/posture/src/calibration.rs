@@ -47,12 +47,12 @@ pub struct Calibration {
 /// anywhere, then give what it returns to [`crate::Solver::finish_calibration`].
 #[derive(Clone, Debug)]
 pub struct CalibrationJob {
-    model: Arc<Model>,
-    points: Vec<BodyPoint>,
-    offset_markers: Vec<usize>,
-    window: Window,
-    bounds: [Bounds; NQ],
-    cfg: SolverConfig,
+    pub(crate) model: Arc<Model>,
+    pub(crate) points: Vec<BodyPoint>,
+    pub(crate) offset_markers: Vec<usize>,
+    pub(crate) window: Window,
+    pub(crate) bounds: [Bounds; NQ],
+    pub(crate) cfg: SolverConfig,
 }
 
 /// What a [`CalibrationJob`] found, and its window (whose buffers go back to the solver).
@@ -63,24 +63,6 @@ pub struct CalibrationDone {
 }
 
 impl CalibrationJob {
-    pub(crate) fn new(
-        model: Arc<Model>,
-        points: Vec<BodyPoint>,
-        offset_markers: Vec<usize>,
-        window: Window,
-        bounds: [Bounds; NQ],
-        cfg: SolverConfig,
-    ) -> Self {
-        CalibrationJob {
-            model,
-            points,
-            offset_markers,
-            window,
-            bounds,
-            cfg,
-        }
-    }
-
     /// Runs [`calibrate`] on the job's window.
     pub fn run(self) -> CalibrationDone {
         let result = calibrate(

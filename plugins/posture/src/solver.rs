@@ -541,19 +541,18 @@ impl Solver {
         let Dims::Collecting(window) = std::mem::replace(&mut self.dims, Dims::Pending) else {
             unreachable!("matched above");
         };
-        let offsets = if self.cfg.calibrate_offsets {
-            user_markers(&self.model, &self.points)
-        } else {
-            Vec::new()
-        };
-        let job = CalibrationJob::new(
-            self.model.clone(),
-            self.points.clone(),
-            offsets,
+        let job = CalibrationJob {
+            offset_markers: if self.cfg.calibrate_offsets {
+                user_markers(&self.model, &self.points)
+            } else {
+                Vec::new()
+            },
+            model: self.model.clone(),
+            points: self.points.clone(),
             window,
-            self.bounds,
-            self.cfg.clone(),
-        );
+            bounds: self.bounds,
+            cfg: self.cfg.clone(),
+        };
         if self.defer_calibration {
             self.job = Some(job);
         } else if self.finish_calibration(job.run()) {
