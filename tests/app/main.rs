@@ -172,6 +172,50 @@ fn seek_shows_the_frame_in_the_next_update() {
 }
 
 #[test]
+fn seeking_through_an_hour_at_600_hz_shows_each_frame_in_the_next_update() {
+    let mut h = harness();
+    h.arrive(1);
+    let frames = 3600 * 600;
+    {
+        let mut t = h.app.world_mut().resource_mut::<SessionTimeline>();
+        let first = t.store.len();
+        let markers = vec![Some(nalgebra::Point3::new(0.1, 0.2, 0.3)); 13];
+        let mut q = [0.0; bip_model::NQ];
+        for i in first..frames {
+            let time = i as f64 / 600.0;
+            t.store
+                .push_frame(time, i as u64, 0, &markers)
+                .expect("frame");
+            q[15] = time; // the pelvis walks 1 m/s: each frame has its own posture
+            t.store
+                .push_posture(&q, Default::default())
+                .expect("posture");
+        }
+    }
+    h.command(PlayheadCommand::Pause);
+    h.app.update();
+    for k in [frames - 1, 0, 1_234_567, 600 * 1800, 17] {
+        h.command(PlayheadCommand::Seek(k));
+        h.app.update();
+        assert_eq!(h.shown().index, Some(k));
+        let t = h.app.world().resource::<SessionTimeline>();
+        let mut q = [0.0; bip_model::NQ];
+        t.store.posture(k).expect("solved").q_into(&mut q);
+        if k > 0 {
+            assert!(
+                (q[15] - k as f64 / 600.0).abs() < 1e-3,
+                "frame {k} holds {}",
+                q[15]
+            );
+        }
+        assert_eq!(h.shown().q, q);
+        let robot = h.app.world().resource::<MirrorRobot>().0;
+        assert_eq!(h.app.world().get::<Robot>(robot).map(|r| r.q), Some(q));
+    }
+    assert_eq!(h.timeline_len(), frames);
+}
+
+#[test]
 fn replay_solves_in_the_background_while_live_is_parked() {
     let mut h = harness();
     h.arrive(20);
