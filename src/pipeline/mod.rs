@@ -19,7 +19,7 @@ use source::{Source, SourceError, SourceSpec};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// What the pipeline measured so far.
 #[derive(Clone, Default)]
@@ -61,9 +61,10 @@ impl LivePipeline {
         let stats = Arc::new(Mutex::new(PipelineStats::default()));
         let stop = Arc::new(AtomicBool::new(false));
         let (rx, st, sp) = (source.rx.clone(), stats.clone(), stop.clone());
+        let rate_hz = source.rate_hz;
         let thread = std::thread::Builder::new()
             .name("solver".into())
-            .spawn(move || solve_loop(solver, rx, tx, &st, &sp))?;
+            .spawn(move || solve_loop(solver, rx, rate_hz, tx, &st, &sp))?;
         Ok(LivePipeline {
             source,
             solved,
@@ -94,20 +95,20 @@ impl Drop for LivePipeline {
 fn solve_loop(
     mut solver: Solver,
     rx: Receiver<source::Arrival>,
+    rate_hz: f64,
     tx: Sender<(MarkerFrame, Posture)>,
     stats: &Mutex<PipelineStats>,
     stop: &AtomicBool,
 ) {
     solver.defer_calibration(true);
     let (calibrated_tx, calibrated) = bounded::<CalibrationDone>(1);
-    let mut last = Instant::now();
+    let mut waiter = wait::Waiter::new(rate_hz);
     while !stop.load(Ordering::Relaxed) {
-        let arrival = match wait::next(&rx, last, Duration::from_millis(50)) {
+        let arrival = match waiter.next(&rx, Duration::from_millis(50)) {
             Ok(a) => a,
             Err(RecvTimeoutError::Timeout) => continue,
             Err(RecvTimeoutError::Disconnected) => break,
         };
-        last = Instant::now();
         if let Ok(done) = calibrated.try_recv() {
             solver.finish_calibration(done);
         }

@@ -172,12 +172,11 @@ fn forward_tracker(
 ) {
     let frames = tracker.frames().clone();
     let mut last_stats = Instant::now();
-    let mut last_frame = Instant::now();
+    let mut waiter = super::wait::Waiter::new(tracker.rate_hz());
     while !stop.load(Ordering::Relaxed) {
-        match super::wait::next(&frames, last_frame, Duration::from_millis(50)) {
+        match waiter.next(&frames, Duration::from_millis(50)) {
             Ok(frame) => {
                 let at = Instant::now();
-                last_frame = at;
                 if tx.try_send(Arrival { frame, at }).is_err() {
                     counters.dropped.fetch_add(1, Ordering::Relaxed);
                 }

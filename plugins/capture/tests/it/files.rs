@@ -18,7 +18,7 @@ use std::sync::Arc;
 fn data_dir() -> Option<PathBuf> {
     let dir = std::env::var_os("BIPMIRROR_DATA")
         .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+        .unwrap_or_else(|| crate::package_dir().join("../../../shared/data"));
     if dir.is_dir() {
         Some(dir)
     } else {
@@ -72,9 +72,7 @@ fn python_has(modules: &str) -> bool {
 }
 
 fn interop_script(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/interop")
-        .join(name)
+    crate::package_dir().join("tests/interop").join(name)
 }
 
 /// Runs a dump script on files, one JSON object per file.

@@ -332,10 +332,7 @@ fn ndicapi_from_pypi_reads_the_emulator() {
     cfg.device.markers = MarkerMode::Stray;
     cfg.pace_bytes = false;
     let (path, emu) = Emulator::spawn_pty(cfg).expect("pty");
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/ndicapi/read_emulator.py"
-    );
+    let script = crate::package_dir().join("tests/ndicapi/read_emulator.py");
     let out = std::process::Command::new("python3")
         .arg(script)
         .arg(&path)

@@ -1,4 +1,4 @@
-//! Helpers shared by the integration tests: random postures.
+//! Helpers shared by the integration tests: random postures, the package's directory.
 
 use bip_model::{NOMINAL_DIMS, NQ, Q, standing};
 use rand::{Rng, SeedableRng};
@@ -26,4 +26,13 @@ pub fn random_q(rng: &mut impl Rng) -> Q {
         *v = NOMINAL_DIMS[k] * rng.random_range(0.8..1.2);
     }
     q
+}
+
+/// This package's directory, looked up when the test runs: `cargo test` sets it, and a test
+/// binary reused from another checkout that shares the target directory would otherwise read
+/// the files of that checkout (or of one since deleted).
+pub fn package_dir() -> std::path::PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }

@@ -8,7 +8,7 @@ use bip_model::{Model, NQ, Q, standing};
 fn golden_path() -> PathBuf {
     std::env::var_os("BIPMIRROR_DATA")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"))
+        .unwrap_or_else(|| crate::common::package_dir().join("../../../shared/data"))
         .join("golden/bip2000-fk.json")
 }
 

@@ -7,10 +7,8 @@ fn labels(names: &[&str]) -> Vec<String> {
 }
 
 fn asset(name: &str) -> String {
-    format!(
-        "{}/../../assets/markersets/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    )
+    let dir = crate::common::package_dir().join("../../assets/markersets");
+    dir.join(name).to_string_lossy().into_owned()
 }
 
 #[test]

@@ -3,11 +3,8 @@
 use bip_model::{Model, ModelError};
 
 fn source() -> String {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../assets/models/bip2000.ron"
-    );
-    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {path}: {e}"))
+    let path = crate::common::package_dir().join("../../assets/models/bip2000.ron");
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
 }
 
 fn broken(from: &str, to: &str) -> ModelError {
