@@ -113,7 +113,7 @@ pub struct Solver {
     /// Hand the calibration out as a job instead of running it in `solve`.
     defer_calibration: bool,
     job: Option<CalibrationJob>,
-    /// A deferred calibration was applied: the next report says so.
+    /// A calibration was applied: the next report to pass the calibration step says so.
     announce_calibration: bool,
 }
 
@@ -525,11 +525,18 @@ impl Solver {
     }
 
     /// In `Calibrated` mode: stores the frame in the window and, once it is full, fits the
-    /// body dimensions (and user-marker offsets) and holds them fixed from then on.
+    /// body dimensions (and user-marker offsets) and holds them fixed from then on. The frame on
+    /// which the calibrated dimensions take over is flagged `CALIBRATED`.
     fn collect_for_calibration(&mut self, q: &Q, flags: &mut PostureFlags) {
+        self.fill_calibration_window(q, flags);
         if std::mem::take(&mut self.announce_calibration) {
             flags.insert(PostureFlags::CALIBRATED);
         }
+    }
+
+    /// Adds the frame to the window; a full window becomes a [`CalibrationJob`], run here or
+    /// handed out ([`Solver::defer_calibration`]).
+    fn fill_calibration_window(&mut self, q: &Q, flags: &mut PostureFlags) {
         let Dims::Collecting(window) = &mut self.dims else {
             return;
         };
@@ -555,9 +562,8 @@ impl Solver {
         };
         if self.defer_calibration {
             self.job = Some(job);
-        } else if self.finish_calibration(job.run()) {
-            self.announce_calibration = false;
-            flags.insert(PostureFlags::CALIBRATED);
+        } else {
+            self.finish_calibration(job.run());
         }
     }
 
