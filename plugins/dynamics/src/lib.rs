@@ -1,0 +1,10 @@
+//! # bip_dynamics: BIP2000's equations of motion
+//!
+//! Two engines over the same immutable [`bip_model::Model`]:
+//! - inverse dynamics in the model's own coordinates (q1..q21): recursive Newton-Euler, the
+//!   joint-space mass matrix, forward dynamics, the contact forces that best explain a motion and
+//!   the residual wrench at the pelvis that no contact can supply;
+//! - a rapier3d multibody of the same robot that tracks a posture series (feedforward + PD, an
+//!   optional bounded assist at the pelvis), with a snapshot cache so any time can be restored.
+//!
+//! Algorithms never import Bevy; `plugin.rs` (feature `bevy`) is the only module that does.

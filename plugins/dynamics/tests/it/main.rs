@@ -1,0 +1,1 @@
+//! Integration tests of bip_dynamics (one binary: one module per subject).
