@@ -8,3 +8,11 @@
 //!   optional bounded assist at the pelvis), with a snapshot cache so any time can be restored.
 //!
 //! Algorithms never import Bevy; `plugin.rs` (feature `bevy`) is the only module that does.
+
+pub mod contact;
+pub mod filter;
+pub mod nnls;
+pub mod rnea;
+pub mod series;
+
+pub use rnea::InverseDynamics;

@@ -1,1 +1,3 @@
 //! Integration tests of bip_dynamics (one binary: one module per subject).
+
+mod rnea;
