@@ -1,5 +1,6 @@
-//! Fuzzer for the C3D, TRC and journal readers (stable Rust, no cargo-fuzz): mutates the real sample
-//! files for a time budget and checks that every read returns (Ok or Err) without a panic,
+//! Fuzzer for the C3D (with its force plates), TRC and journal readers (stable Rust, no
+//! cargo-fuzz): mutates the real sample files for a time budget and checks that every read
+//! returns (Ok or Err) without a panic,
 //! without a hang (a read over 2 s is a finding) and without allocating more than a bound
 //! proportional to the input (never trusting a count from a header).
 //!
@@ -12,7 +13,7 @@
 
 mod mutate;
 
-use bip_capture::files::{Format, ReadOptions, read_bytes};
+use bip_capture::files::{Format, ReadOptions, c3d, read_bytes};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -94,6 +95,15 @@ fn journals() -> Vec<Vec<u8>> {
         .collect()
 }
 
+/// One read; a C3D's force plates too.
+fn read(input: &[u8], format: Format, opts: &ReadOptions) -> bool {
+    match read_bytes(input, format, opts) {
+        Ok(rec) if format == Format::C3d => c3d::force_plates(input, &rec).is_ok(),
+        Ok(_) => true,
+        Err(_) => false,
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let format = match args.get(1).map(String::as_str) {
@@ -153,7 +163,7 @@ fn main() {
         let live_before = LIVE.load(Ordering::Relaxed);
         PEAK.store(live_before, Ordering::Relaxed);
         let t = Instant::now();
-        let result = std::panic::catch_unwind(|| read_bytes(&input, format, &opts).is_ok());
+        let result = std::panic::catch_unwind(|| read(&input, format, &opts));
         let took = t.elapsed();
         let used = PEAK.load(Ordering::Relaxed).saturating_sub(live_before);
         execs += 1;

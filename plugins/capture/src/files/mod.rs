@@ -3,7 +3,8 @@
 //!
 //! Files keep their own units and axes; [`read`] converts at the boundary, from what the file
 //! says (C3D `POINT:UNITS`/`POINT:Y_SCREEN`, TRC `Units`) or from [`ReadOptions`], and records
-//! the conversion in [`SourceInfo`]. [`Replay`] hands a recording's frames out as a live source
+//! the conversion in [`SourceInfo`]; [`read_with_plates`] adds a C3D's force plates
+//! ([`plates`]). [`Replay`] hands a recording's frames out as a live source
 //! (at its own rate or as fast as possible). See `docs/formats.md`.
 
 pub mod axes;
@@ -11,10 +12,12 @@ pub mod c3d;
 mod cells;
 pub mod csv;
 mod labels;
+pub mod plates;
 mod replay;
 pub mod trc;
 
 pub use axes::{AxesError, Axis, Conversion, LabAxes, LengthUnit};
+pub use plates::{ForcePlates, Plate, PlateAxes, PlateSample, PlateType};
 pub use replay::{Pace, Replay};
 
 use crate::MarkerFrame;
@@ -319,6 +322,22 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<Recording, FileError> {
     let format = format_of(path)?;
     let bytes = std::fs::read(path).map_err(io_err(path))?;
     read_bytes(&bytes, format, opts).map_err(|e| e.at(path))
+}
+
+/// Reads a recording and its force plates (a C3D's `FORCE_PLATFORM`; none for other formats).
+pub fn read_with_plates(
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<(Recording, ForcePlates), FileError> {
+    let format = format_of(path)?;
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let rec = read_bytes(&bytes, format, opts).map_err(|e| e.at(path))?;
+    let plates = match format {
+        Format::C3d => c3d::force_plates(&bytes, &rec)
+            .map_err(|e| FormatError::C3d(e).at(path))?,
+        _ => ForcePlates::none(&rec.source.conversion),
+    };
+    Ok((rec, plates))
 }
 
 /// Reads a recording from memory.

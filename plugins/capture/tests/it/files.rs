@@ -1,7 +1,8 @@
 //! Files and recorder: C3D/TRC/CSV against the shared sample files and ezc3d / py `c3d`, and
 //! the crash-safe recorder (a child process killed with SIGKILL mid-recording, failed writes).
 //!
-//! The interop tests need `pip install ezc3d c3d`; without them they print why they skip.
+//! The interop tests need `pip install ezc3d c3d` and the shared data: without them they print
+//! why they skip, and fail under `BIPMIRROR_STRICT=1` (CI).
 
 use bip_capture::MarkerFrame;
 use bip_capture::files::{
@@ -14,23 +15,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 
-/// The shared data folder (`BIPMIRROR_DATA` or `../shared/data` next to the work tree).
-fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("BIPMIRROR_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| crate::package_dir().join("../../../shared/data"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        println!(
-            "SKIP: shared data not found at {} (set BIPMIRROR_DATA)",
-            dir.display()
-        );
-        None
-    }
-}
-
-fn c3d_files(dir: &Path) -> Vec<PathBuf> {
+/// Every C3D file under the shared data's `c3d/` and `walking/` folders, sorted.
+pub fn c3d_files(dir: &Path) -> Vec<PathBuf> {
     fn walk(d: &Path, out: &mut Vec<PathBuf>) {
         let Ok(entries) = std::fs::read_dir(d) else {
             return;
@@ -58,25 +44,12 @@ const RAW: ReadOptions = ReadOptions {
     units: Some(LengthUnit::M),
 };
 
-fn python_has(modules: &str) -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", &format!("import {modules}")])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        println!("SKIP: python3 with `{modules}` not available (pip install ezc3d c3d)");
-    }
-    ok
-}
-
 fn interop_script(name: &str) -> PathBuf {
     crate::package_dir().join("tests/interop").join(name)
 }
 
 /// Runs a dump script on files, one JSON object per file.
-fn python_dump(script: &str, files: &[PathBuf]) -> Vec<Value> {
+pub fn python_dump(script: &str, files: &[PathBuf]) -> Vec<Value> {
     let out = Command::new("python3")
         .arg(interop_script(script))
         .args(files)
@@ -221,9 +194,11 @@ fn compare(rec: &Recording, d: &Value) -> Vec<String> {
     bad
 }
 
-/// Files whose header lays out analog words that `ANALOG:USED` (0) disowns: ezc3d drops them
-/// from the frame layout and so reads every frame after the first at the wrong offset. We
-/// follow the header, whose layout fills the data section exactly and gives smooth trajectories.
+/// Files whose header lays out 6 analog words per frame (`ANALOG:USED` says 6 too) but that have
+/// no `ANALOG:RATE`: ezc3d takes the rate as 0, so no analog sample per frame, sets `USED` to 0,
+/// drops the words from the frame layout and so reads every frame after the first at the wrong
+/// offset. We follow the header, whose layout fills the data section exactly and gives smooth
+/// trajectories.
 const EZC3D_MISALIGNED: [&str; 2] = ["dynamic.C3D", "type1.C3D"];
 
 /// Fraction of frame-to-frame steps longer than `limit` (file units) over all points.
@@ -246,7 +221,9 @@ const EZC3D_SLOW_FAILURES: [&str; 2] = ["bad_parameter_section.c3d", "BKINtechno
 
 #[test]
 fn every_sample_reads_or_fails_cleanly() {
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = bip_testkit::shared_data() else {
+        return;
+    };
     let files = c3d_files(&dir);
     assert!(files.len() >= 50, "{} sample files", files.len());
     let mut failed = Vec::new();
@@ -283,8 +260,10 @@ fn every_sample_reads_or_fails_cleanly() {
 
 #[test]
 fn c3d_reading_agrees_with_ezc3d() {
-    let Some(dir) = data_dir() else { return };
-    if !python_has("ezc3d, numpy") {
+    let Some(dir) = bip_testkit::shared_data() else {
+        return;
+    };
+    if !bip_testkit::python(&["ezc3d", "numpy"]) {
         return;
     }
     let files: Vec<PathBuf> = c3d_files(&dir)
@@ -348,7 +327,9 @@ fn c3d_reading_agrees_with_ezc3d() {
 
 #[test]
 fn sgi_and_dec_files_equal_their_intel_twins() {
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = bip_testkit::shared_data() else {
+        return;
+    };
     let c3d = dir.join("c3d/c3d.org");
     let twins = [
         (
@@ -539,10 +520,10 @@ fn c3d_we_write_opens_in_ezc3d_and_py_c3d_with_same_values() {
     let ours = files::read(&path, &RAW).unwrap();
     let mut checked = 0;
     for (modules, script) in [
-        ("ezc3d, numpy", "ezc3d_dump.py"),
-        ("c3d, numpy", "pyc3d_dump.py"),
+        (["ezc3d", "numpy"], "ezc3d_dump.py"),
+        (["c3d", "numpy"], "pyc3d_dump.py"),
     ] {
-        if !python_has(modules) {
+        if !bip_testkit::python(&modules) {
             continue;
         }
         let d = &python_dump(script, std::slice::from_ref(&path))[0];
@@ -609,7 +590,9 @@ fn trc_and_csv_roundtrip() {
 
 #[test]
 fn opensim_trc_reads_in_metres_y_up() {
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = bip_testkit::shared_data() else {
+        return;
+    };
     let rec = files::read(
         &dir.join("walking/opensim-gait2354/subject01_walk1.trc"),
         &ReadOptions::default(),
@@ -630,7 +613,9 @@ fn opensim_trc_reads_in_metres_y_up() {
 
 #[test]
 fn walking_c3d_matches_its_reference_trc_after_conversion() {
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = bip_testkit::shared_data() else {
+        return;
+    };
     let base = dir.join("walking/opensim-core-c3d");
     for n in [2, 5] {
         let c3d = files::read(
@@ -979,11 +964,14 @@ fn recover_stops_cleanly_at_a_corrupt_record() {
 mod mutate;
 
 /// A short deterministic run of the fuzzer's mutations (the long runs are in docs/fuzzing.md):
-/// every mutated file reads or fails with an error, never a panic.
+/// every mutated file reads or fails with an error, never a panic; a C3D's force plates never
+/// give a non-finite value.
 #[test]
 fn mutated_samples_never_panic() {
     use rand::SeedableRng;
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = bip_testkit::shared_data() else {
+        return;
+    };
     let seeds = [
         (dir.join("c3d/c3d.org/sample02/pc_int.c3d"), Format::C3d),
         (dir.join("c3d/c3d.org/sample02/dec_real.c3d"), Format::C3d),
@@ -1010,6 +998,16 @@ fn mutated_samples_never_panic() {
                             .iter()
                             .all(|f| f.markers.len() == rec.labels.len())
                     );
+                    if *format == Format::C3d {
+                        let fp = files::c3d::force_plates(&input, &rec).unwrap();
+                        for (k, s) in (0..fp.plates.len())
+                            .flat_map(|k| (0..fp.n_samples()).map(move |s| (k, s)))
+                        {
+                            if let Some(p) = fp.sample(k, s) {
+                                assert!(p.force.iter().chain(&p.moment).all(|v| v.is_finite()));
+                            }
+                        }
+                    }
                 }
                 Err(_) => rejected += 1,
             }
@@ -1038,8 +1036,105 @@ fn c3d_with_more_than_65535_frames_roundtrips() {
     assert_eq!(back.frames.len(), n as usize);
     let last = back.frames.last().unwrap().markers[0].unwrap();
     assert!((last.x - (n - 1) as f64 * 1e-5).abs() < 1e-6);
-    if python_has("ezc3d, numpy") {
+    if bip_testkit::python(&["ezc3d", "numpy"]) {
         let d = &python_dump("ezc3d_dump.py", std::slice::from_ref(&path))[0];
         assert_eq!(d["n_frames"], n, "ezc3d: {}", d["error"]);
     }
+}
+
+/// Sets 16-bit word `word` (1-based, as the C3D manual numbers them) of an Intel header.
+fn set_header_word(bytes: &mut [u8], word: usize, v: u16) {
+    bytes[2 * (word - 1)..2 * word].copy_from_slice(&v.to_le_bytes());
+}
+
+/// Sets the scalar int16 `ANALOG:USED` of a file our writer wrote (group 2, after `POINT`).
+fn set_analog_used(bytes: &mut [u8], v: i16) {
+    let at = bytes
+        .windows(6)
+        .position(|w| w == [4, 2, b'U', b'S', b'E', b'D'])
+        .expect("ANALOG:USED");
+    // name length, group id, "USED", offset (2 bytes), type 2, no dimensions, value.
+    assert_eq!(&bytes[at + 8..at + 10], [2, 0]);
+    bytes[at + 10..at + 12].copy_from_slice(&v.to_le_bytes());
+}
+
+fn read_c3d_bytes(bytes: &[u8]) -> Recording {
+    files::read_bytes(bytes, Format::C3d, &ReadOptions::default()).unwrap()
+}
+
+/// Issue 8 §5: the header's analog words per frame disagree with `ANALOG:USED` × samples per
+/// frame, and only the latter fills the data section (The MotionMonitor): the latter is right.
+/// The opposite (`ANALOG:USED` 0 under a header layout that fills the data, as BTS writes) keeps
+/// the header. ezc3d reads the first file as we do.
+#[test]
+fn c3d_analog_layout_is_the_one_that_fills_the_data_section() {
+    let rec = sample_recording();
+    let bytes = files::c3d::write(&rec, &WriteOptions::default()).unwrap();
+    let (channels, spf) = (2, 4);
+    let mut wrong_header = bytes.clone();
+    set_header_word(&mut wrong_header, 3, (channels * spf * 3) as u16);
+    let back = read_c3d_bytes(&wrong_header);
+    assert_same_frames(&rec, &back, 1e-6);
+    assert_eq!(back.analog, rec.analog);
+    assert!(
+        back.source
+            .warnings
+            .iter()
+            .any(|w| w.contains("fills the data section")),
+        "{:?}",
+        back.source.warnings
+    );
+    // Before the fix the header's 24 words were trusted: fewer frames, analog read as points.
+    let mut wrong_used = bytes.clone();
+    set_analog_used(&mut wrong_used, 0);
+    let back = read_c3d_bytes(&wrong_used);
+    assert_same_frames(&rec, &back, 1e-6);
+    assert_eq!(
+        back.analog.as_ref().map(|a| a.raw.len()),
+        Some(rec.analog.as_ref().unwrap().raw.len())
+    );
+    if bip_testkit::python(&["ezc3d", "numpy"]) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("motionmonitor-like.c3d");
+        std::fs::write(&path, &wrong_header).unwrap();
+        let ours = files::read(&path, &RAW).unwrap();
+        let d = &python_dump("ezc3d_dump.py", std::slice::from_ref(&path))[0];
+        assert_eq!(d["ok"], Value::Bool(true), "{}", d["error"]);
+        let bad = compare(&ours, d);
+        assert!(bad.is_empty(), "{bad:#?}");
+    }
+}
+
+/// Issue 8 §5: a header first frame of 0 counts `last − 0 + 1` frames, or `POINT:FRAMES` when the
+/// data section holds that many; the frames keep the file's numbering from 0.
+#[test]
+fn c3d_first_frame_zero_keeps_every_frame() {
+    let rec = sample_recording();
+    let n = rec.frames.len();
+    let bytes = files::c3d::write(&rec, &WriteOptions::default()).unwrap();
+    let mut zero_based = bytes.clone();
+    set_header_word(&mut zero_based, 4, 0);
+    set_header_word(&mut zero_based, 5, (n - 1) as u16);
+    let back = read_c3d_bytes(&zero_based);
+    assert_same_frames(&rec, &back, 1e-6);
+    assert_eq!(back.source.first_frame, 0);
+    assert_eq!(
+        (back.frames[0].frame_no, back.frames[n - 1].frame_no),
+        (0, n as u64 - 1)
+    );
+    assert!(
+        back.source.warnings.is_empty(),
+        "{:?}",
+        back.source.warnings
+    );
+    // A header range of one frame (0..0) under POINT:FRAMES = n that the data holds: n frames.
+    let mut frames_param = zero_based.clone();
+    set_header_word(&mut frames_param, 5, 0);
+    assert_same_frames(&rec, &read_c3d_bytes(&frames_param), 1e-6);
+    // POINT:FRAMES beyond what the data holds is not taken: the header's count (capped) is.
+    let cut = &zero_based[..zero_based.len() - 3 * 512];
+    let short = read_c3d_bytes(cut);
+    assert!(short.frames.len() < n && short.frames.len() > n - 20);
+    // A file numbering from 1 still reads as before.
+    assert_eq!(read_c3d_bytes(&bytes).source.first_frame, 1);
 }

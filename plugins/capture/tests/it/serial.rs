@@ -288,25 +288,12 @@ fn zero_lost_frames_at_full_rate_on_a_paced_line() {
 
 /// An independent host: PyPI `ndicapi` (module `ndicapy`) drives the emulator from another
 /// process over the pty and reads BX and TX replies. Skipped (with the reason printed) when
-/// python3 or ndicapy is missing; CI installs it with `pip install ndicapi`.
+/// python3 or ndicapy is missing, a failure under `BIPMIRROR_STRICT=1` (CI installs it with
+/// `pip install ndicapi`).
 #[test]
 fn ndicapi_from_pypi_reads_the_emulator() {
-    let have = std::process::Command::new("python3")
-        .args(["-c", "import ndicapy"])
-        .output();
-    match have {
-        Ok(o) if o.status.success() => {}
-        Ok(o) => {
-            eprintln!(
-                "SKIPPED: ndicapy not importable ({}); pip install ndicapi",
-                String::from_utf8_lossy(&o.stderr).trim()
-            );
-            return;
-        }
-        Err(e) => {
-            eprintln!("SKIPPED: python3 not found ({e})");
-            return;
-        }
+    if !bip_testkit::python(&["ndicapy"]) {
+        return;
     }
     // A still subject: every reply carries the same positions, one marker hidden. Nine markers:
     // ndicapy's Python wrapper only returns BX replies shorter than 128 bytes (see the script).

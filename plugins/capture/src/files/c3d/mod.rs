@@ -12,7 +12,7 @@ mod write;
 pub use header::Header;
 pub use number::Processor;
 pub use params::{Param, Params};
-pub use read::read;
+pub use read::{force_plates, read};
 pub use write::write;
 
 /// Errors of the C3D reader and writer.

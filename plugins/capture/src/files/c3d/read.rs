@@ -1,5 +1,6 @@
 //! Reading a C3D file into a [`Recording`]: frame count (header, `POINT:FRAMES`,
-//! `TRIAL:ACTUAL_*_FIELD`), capped by what the file holds; positions through `POINT:SCALE` and
+//! `TRIAL:ACTUAL_*_FIELD`), capped by what the file holds; the analog words of a frame from the
+//! header or `ANALOG:USED`, whichever fills the data section; positions through `POINT:SCALE` and
 //! the unit/axis conversion; validity from the residual word's sign; analog kept raw; events
 //! from the `EVENT` group, else from the header.
 
@@ -10,6 +11,7 @@ use super::params::Params;
 use crate::MarkerFrame;
 use crate::files::{
     Analog, Axis, Event, Format, LabAxes, LengthUnit, ReadOptions, Recording, SourceInfo, labels,
+    plates::ForcePlates,
 };
 use std::sync::Arc;
 
@@ -42,15 +44,11 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, C3dError> {
         });
     }
     let word = if float { 4 } else { 2 };
-    let analog_words = h.analog_words as usize;
-    let frame_bytes = (4 * n_points + analog_words) * word;
     let offset = (data_start - 1) * 512;
-    let declared = declared_frames(&h, &params);
-    let available = bytes
-        .len()
-        .saturating_sub(offset)
-        .checked_div(frame_bytes)
-        .unwrap_or(0);
+    let data_len = bytes.len().saturating_sub(offset);
+    let (declared, analog_words) = layout(&h, &params, data_len, word, &mut warnings);
+    let frame_bytes = (4 * n_points + analog_words) * word;
+    let available = data_len.checked_div(frame_bytes).unwrap_or(0);
     let n_frames = declared.min(available);
     if n_frames < declared {
         warnings.push(format!(
@@ -134,7 +132,7 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, C3dError> {
         let mut frame = MarkerFrame::empty(
             labels.clone(),
             i as f64 / rate,
-            h.first_frame.max(1) as u64 + i as u64,
+            h.first_frame as u64 + i as u64,
         );
         for (p, slot) in frame.markers.iter_mut().enumerate() {
             let at = base + 4 * p * word;
@@ -165,9 +163,10 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, C3dError> {
         }
     }
 
-    let analog = analog(&h, &params, rate, analog_raw, &mut warnings);
-    // C3D event times count from the trial's first frame; frames here start at 0 s.
-    let event_shift = (h.first_frame.max(1) - 1) as f64 / rate;
+    let analog = analog(&h, analog_words, &params, rate, analog_raw, &mut warnings);
+    // C3D event times count from the trial's first frame (frame 1 at 0 s; a file numbering
+    // from 0 starts at 0 s too); frames here start at 0 s.
+    let event_shift = h.first_frame.saturating_sub(1) as f64 / rate;
     let events = events(&h, &params, event_shift);
     let details = vec![
         ("processor".to_string(), format!("{:?}", h.proc)),
@@ -189,7 +188,7 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, C3dError> {
             conversion,
             units_from,
             axes_from,
-            first_frame: h.first_frame.max(1) as u64,
+            first_frame: h.first_frame as u64,
             details,
             warnings,
         },
@@ -198,19 +197,83 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, C3dError> {
     })
 }
 
-/// Frame count the file claims: the header's range, raised by `POINT:FRAMES` (int16 read
-/// unsigned, or float) and `TRIAL:ACTUAL_START/END_FIELD` (two words each) past 65535.
-fn declared_frames(h: &Header, params: &Params) -> usize {
-    let header = (h.last_frame as usize + 1).saturating_sub(h.first_frame.max(1) as usize);
+/// The force plates of a C3D file, over the analog data and conversion of the recording
+/// [`read`] made of the same bytes.
+pub fn force_plates(bytes: &[u8], rec: &Recording) -> Result<ForcePlates, C3dError> {
+    let h = Header::parse(bytes)?;
+    let params = Params::parse(bytes, h.param_offset(), h.proc)?;
+    Ok(ForcePlates::from_params(
+        &params,
+        rec.analog.as_ref(),
+        &rec.source.conversion,
+    ))
+}
+
+/// The frame count the file claims and the analog words of each frame.
+///
+/// Analog words: the header's, unless `ANALOG:USED` × the header's samples per frame differs
+/// and only that layout fills the data section exactly (to within its last 512-byte block), as
+/// in The MotionMonitor's files. Where the header's layout is the one that fills it (BTS
+/// `sample28`, whose `ANALOG:USED` is 0), the header is kept. A warning names the choice.
+fn layout(
+    h: &Header,
+    params: &Params,
+    data_len: usize,
+    word: usize,
+    warnings: &mut Vec<String>,
+) -> (usize, usize) {
+    let n_points = h.points as usize;
+    let header_words = h.analog_words as usize;
+    let spf = h.analog_per_frame as usize;
+    let used = params
+        .counts("ANALOG", "USED")
+        .and_then(|v| v.first().copied())
+        .filter(|u| u.is_finite() && *u >= 0.0)
+        .map(|u| u as usize);
+    let fills = |frames: usize, words: usize| {
+        let bytes = frames.checked_mul((4 * n_points + words) * word);
+        bytes.is_some_and(|b| b > 0 && b <= data_len && data_len - b < 512)
+    };
+    let held = |words: usize| data_len.checked_div((4 * n_points + words) * word);
+    let choose = |words: usize| {
+        let frames = declared_frames(h, params, held(words).unwrap_or(0));
+        (frames, fills(frames, words))
+    };
+    let (frames, header_fills) = choose(header_words);
+    if let Some(used) = used
+        && spf > 0
+        && used * spf != header_words
+        && !header_fills
+    {
+        let words = used * spf;
+        let (alt_frames, alt_fills) = choose(words);
+        if alt_fills {
+            warnings.push(format!(
+                "header says {header_words} analog words per frame; ANALOG:USED {used} × \
+                 {spf} samples = {words} fills the data section exactly and is used"
+            ));
+            return (alt_frames, words);
+        }
+    }
+    (frames, header_words)
+}
+
+/// Frame count the file claims: the header's range (`last − first + 1`, a first frame of 0
+/// counted as such), raised by `POINT:FRAMES` (int16 read unsigned, or float) and
+/// `TRIAL:ACTUAL_START/END_FIELD` (two words each) past 65535. With a first frame of 0,
+/// `POINT:FRAMES` is taken when the data section (`held` frames) holds that many.
+fn declared_frames(h: &Header, params: &Params, held: usize) -> usize {
+    let header = (h.last_frame as usize + 1).saturating_sub(h.first_frame as usize);
     let mut n = header;
-    if let Some(f) = params
+    let point_frames = params
         .counts("POINT", "FRAMES")
         .and_then(|v| v.first().copied())
-        && f.is_finite()
-        && f as usize > n
-        && (h.last_frame == u16::MAX || f > 65535.0)
+        .filter(|f| f.is_finite() && *f >= 1.0)
+        .map(|f| f as usize);
+    if let Some(f) = point_frames
+        && (f > n && (h.last_frame == u16::MAX || f > 65535) || h.first_frame == 0 && f <= held)
     {
-        n = f as usize;
+        n = f;
     }
     let field = |name: &str| {
         let v = params.counts("TRIAL", name)?;
@@ -236,8 +299,10 @@ fn screen_axes(params: &Params) -> Option<LabAxes> {
     )
 }
 
+/// The analog channels of `words` values per frame (see [`layout`]).
 fn analog(
     h: &Header,
+    words: usize,
     params: &Params,
     rate: f64,
     raw: Vec<f32>,
@@ -245,10 +310,10 @@ fn analog(
 ) -> Option<Analog> {
     let per_frame = h.analog_per_frame as usize;
     // No frame, no samples: channel metadata alone (up to 65535 channels) is not kept.
-    if h.analog_words == 0 || per_frame == 0 || raw.is_empty() {
+    if words == 0 || per_frame == 0 || raw.is_empty() {
         return None;
     }
-    let channels = h.analog_words as usize / per_frame;
+    let channels = words / per_frame;
     if let Some(used) = params
         .first("ANALOG", "USED")
         .filter(|&u| u as usize != channels)
@@ -257,13 +322,11 @@ fn analog(
             "ANALOG:USED is {used}, the header's layout holds {channels} channels (kept)"
         ));
     }
-    if channels * per_frame != h.analog_words as usize {
+    if channels * per_frame != words {
         warnings.push(format!(
-            "{} analog words per frame is not a multiple of {per_frame} samples",
-            h.analog_words
+            "{words} analog words per frame is not a multiple of {per_frame} samples"
         ));
     }
-    let words = h.analog_words as usize;
     // Keep only whole channel sets when the header's words are not a multiple.
     let raw = if channels * per_frame == words {
         raw
