@@ -1,6 +1,7 @@
 //! Files and recorder figures: reading and writing a real walking C3D (walking2.c3d, 44 markers,
-//! 1249 frames, 12 analog channels at 2000 Hz), and the recorder's per-frame push (19 markers,
-//! one write(2) per frame to a temporary journal, fdatasync every 100 ms).
+//! 1249 frames, 12 analog channels at 2000 Hz) and its 2 force plates, and the recorder's
+//! per-frame push (19 markers, one write(2) per frame to a temporary journal, fdatasync every
+//! 100 ms).
 //!
 //! `cargo bench -p bip_capture --no-default-features --bench files`
 
@@ -33,6 +34,22 @@ fn main() {
         g.bench_function("write walking2 as C3D", |b| {
             b.iter(|| files::c3d::write(black_box(&rec), &WriteOptions::default()).map(|v| v.len()))
         });
+        // Its 2 plates × 9992 analog samples: the wrenches, then every CoP and free moment.
+        g.bench_function("force plates of walking2.c3d", |b| {
+            b.iter(|| files::c3d::force_plates(black_box(&bytes), &rec).map(|p| p.n_samples()))
+        });
+        let plates = files::c3d::force_plates(&bytes, &rec).expect("walking2 plates");
+        g.bench_function(
+            "CoP and free moment of walking2's 19984 plate samples",
+            |b| {
+                b.iter(|| {
+                    (0..plates.plates.len())
+                        .flat_map(|k| (0..plates.n_samples()).map(move |s| (k, s)))
+                        .filter_map(|(k, s)| black_box(&plates).sample(k, s)?.free_moment)
+                        .count()
+                })
+            },
+        );
         g.finish();
     } else {
         eprintln!("{} not found: C3D benchmarks skipped", path.display());

@@ -4,10 +4,11 @@
 //!
 //! The plate parameters are read as ezc3d reads them (`TYPE`, `CORNERS`, `ORIGIN` with its sign
 //! made negative along the plate's z, `CHANNEL`, `CAL_MATRIX` for type 4, `FPCOPPOLY` for type
-//! 3); the channels are the scaled analog values (`ANALOG:SCALE`, `OFFSET`, `GEN_SCALE`). Each
-//! plate's wrench is kept at the centre of its top surface (the mean of its corners); the
-//! centre of pressure is where the wrench's moment is along the plate normal, and the free
-//! moment is that remaining moment about the vertical. See `docs/formats.md`.
+//! 3), except a type 3 `ORIGIN` of positive z, whose sensor offsets keep their sign. The
+//! channels are the scaled analog values (`ANALOG:SCALE`, `OFFSET`, `GEN_SCALE`). Each plate's
+//! wrench is kept at the centre of its top surface (the mean of its corners); the centre of
+//! pressure is where the wrench's moment is along the plate normal, and the free moment is that
+//! remaining moment about the vertical. See `docs/formats.md`.
 
 use super::c3d::Params;
 use super::{Analog, Conversion};
@@ -350,10 +351,18 @@ impl Setup {
             origin.x = 0.0;
             origin.y = 0.0;
         }
-        // The surface centre lies at negative z in the plate's axes (z points down into it);
-        // writers that store the other sign are read as ezc3d reads them.
+        // The surface centre lies at negative z in the plate's axes (z points down into it).
+        // Writers that store a positive z stored the opposite vector (ezc3d negates it, as we
+        // do), except for type 3, whose x and y are Kistler's sensor offsets a and b: only the
+        // depth's sign is changed there (ezc3d negates a and b too, which mirrors the centre of
+        // pressure through the plate's centre: sample26's Kistler plates, checked against the
+        // foot markers).
         if origin.z > 0.0 {
-            origin = -origin;
+            if kind == PlateType::Kistler {
+                origin.z = -origin.z;
+            } else {
+                origin = -origin;
+            }
         }
         let rows = self.channel_rows;
         let n = kind.channels();
@@ -777,6 +786,17 @@ mod tests {
                 "{kind:?}"
             );
             assert!((m.free_moment.unwrap() - l.tau).abs() < 1e-3);
+            // An ORIGIN stored with a positive depth reads the same (type 3: a and b kept).
+            let flipped = [-origin[0], -origin[1], -origin[2]];
+            let flipped = if kind == PlateType::Kistler {
+                [origin[0], origin[1], -origin[2]]
+            } else {
+                flipped
+            };
+            if origin[2] != 0.0 {
+                let again = plates_of(kind, &samples, flipped, &cal);
+                assert_eq!(again.sample(0, 0), fp.sample(0, 0), "{kind:?}");
+            }
         }
     }
 

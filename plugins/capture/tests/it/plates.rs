@@ -11,6 +11,12 @@ use nalgebra::Vector3;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
+/// Kistler (type 3) plates whose `ORIGIN` has a positive depth: ezc3d negates the sensor
+/// offsets a and b with it, which mirrors the centre of pressure through the plate's centre (and
+/// changes the moments); we negate the depth only. Only the force is compared with ezc3d here;
+/// `centre_of_pressure_lies_under_a_foot` shows which is right.
+const EZC3D_KISTLER_ORIGIN: [&str; 2] = ["Capture0002.c3d", "Walking_Hybrid_1_1.c3d"];
+
 /// Files without `ANALOG:RATE` (BTS sample28, type 1 plates): ezc3d then finds no analog data and
 /// extracts plates of 0 samples; we take the rate from the header (see `docs/formats.md`).
 const EZC3D_NO_ANALOG: [&str; 2] = ["dynamic.C3D", "type1.C3D"];
@@ -123,6 +129,9 @@ fn force_plates_agree_with_ezc3d_on_every_shared_c3d_with_plates() {
                     Some(ef) if near(f, ef, 1e-6, 1e-6) => {}
                     other => bad("force", f, other),
                 }
+                if EZC3D_KISTLER_ORIGIN.contains(&name.as_str()) {
+                    continue;
+                }
                 // ezc3d's type 1 moment is F × CoP − Tz, not a moment about the centre.
                 if plate.kind != PlateType::ForcePosition {
                     let m = ours.moment * s / unit_m;
@@ -149,7 +158,8 @@ fn force_plates_agree_with_ezc3d_on_every_shared_c3d_with_plates() {
         files_compared += usize::from(file_ok);
     }
     println!(
-        "agree with ezc3d on {files_compared} files: {samples} plate samples, {cops} centres of pressure"
+        "agree with ezc3d on {files_compared} of {} files with plates: {samples} plate samples, {cops} centres of pressure",
+        paths.len()
     );
     let reversed = signs.iter().filter(|&&s| s < 0.0).count();
     println!(
@@ -285,5 +295,65 @@ fn walking_forces_equal_opensims_exports() {
             (500.0..1500.0).contains(&peak),
             "walking{n}: peak vertical force {peak} N"
         );
+    }
+}
+
+/// Under a foot (vertical force over 300 N), the centre of pressure lies within a few centimetres
+/// of a foot marker (heel, toe, metatarsal, ankle) in the horizontal plane, on the trials that
+/// have them: the AMTI plates of walking2/walking5 and sample26's Kistler plates.
+#[test]
+fn centre_of_pressure_lies_under_a_foot() {
+    let Some(dir) = bip_testkit::shared_data() else {
+        return;
+    };
+    for file in [
+        "walking/opensim-core-c3d/walking2.c3d",
+        "walking/opensim-core-c3d/walking5.c3d",
+        "c3d/c3d.org/sample26/Capture0002.c3d",
+        "c3d/c3d.org/sample26/Walking_Hybrid_1_1.c3d",
+    ] {
+        let (rec, lab) = read(&dir.join(file));
+        let fp = lab.to_model(&rec.source.conversion);
+        let feet: Vec<usize> = rec
+            .labels
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| {
+                let l = l.to_ascii_uppercase();
+                ["HEE", "TOE", "MT", "CAL", "ANK"]
+                    .iter()
+                    .any(|k| l.contains(k))
+            })
+            .map(|(i, _)| i)
+            .collect();
+        assert!(feet.len() >= 4, "{file}: foot markers {feet:?}");
+        for k in 0..fp.plates.len() {
+            let mut dist: Vec<f64> = (0..rec.frames.len())
+                .step_by(5)
+                .filter_map(|f| {
+                    let s = fp.at_frame(k, f)?;
+                    let cop = s.cop.filter(|_| s.force.y > 300.0)?;
+                    feet.iter()
+                        .filter_map(|&m| rec.frames[f].markers[m])
+                        .map(|p| (p.x - cop.x).hypot(p.z - cop.z))
+                        .reduce(f64::min)
+                })
+                .collect();
+            assert!(
+                dist.len() >= 10,
+                "{file} plate {k}: {} loaded frames",
+                dist.len()
+            );
+            dist.sort_by(f64::total_cmp);
+            let median = dist[dist.len() / 2];
+            println!(
+                "{file} plate {k}: median {:.0} mm from a foot marker",
+                1e3 * median
+            );
+            assert!(
+                median < 0.06,
+                "{file} plate {k}: median {median} m from a foot marker"
+            );
+        }
     }
 }
