@@ -45,7 +45,9 @@ pub use affine::Affine;
 pub use body_point::BodyPoint;
 pub use kinematics::Data;
 pub use limits::{Bounds, LimitSet};
-pub use markerset::{MarkerSet, MarkerSetError};
+pub use markerset::{
+    BUILTIN_NAMES, Detection, MarkerEntry, MarkerSet, MarkerSetError, SetMatch, normalize_label,
+};
 pub use model::{Body, Frame, Joint, Model};
 pub use model_file::ModelError;
 
@@ -60,6 +62,12 @@ pub const NOMINAL_DIMS: [f64; 4] = [0.110, 0.410, 0.410, 0.083];
 
 /// 0-based index of the first body dimension (q22).
 pub const DIMS_START: usize = 21;
+
+/// Whether q index `i` (0-based) is an angle (joints q1..q15, pelvis rotations q19..q21) rather
+/// than a length (pelvis translation q16..q18, dimensions q22..q25).
+pub const fn is_angle(i: usize) -> bool {
+    i < 15 || (i >= 18 && i < DIMS_START)
+}
 
 /// Standing straight with the nominal dimensions: all joints and the pelvis at zero.
 pub fn standing() -> Q {

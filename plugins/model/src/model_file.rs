@@ -84,7 +84,7 @@ struct FrameSpec {
 
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-struct AffineSpec {
+pub(crate) struct AffineSpec {
     #[serde(default)]
     c: f64,
     #[serde(default)]
@@ -169,7 +169,7 @@ fn q_index(field: impl FnOnce() -> String, q: usize) -> Result<usize, ModelError
     }
 }
 
-fn affine(field: &str, spec: &AffineSpec) -> Result<Affine, ModelError> {
+pub(crate) fn affine(field: &str, spec: &AffineSpec) -> Result<Affine, ModelError> {
     let mut a = Affine::constant(finite(|| format!("{field}.c"), spec.c)?);
     for (k, &(q, coef)) in spec.q.iter().enumerate() {
         let i = q_index(|| format!("{field}.q[{k}]"), q)?;

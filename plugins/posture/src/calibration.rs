@@ -7,10 +7,17 @@
 //! the shared parameters), so each iteration eliminates the per-frame blocks (Schur
 //! complement), solves the small shared system, and back-substitutes the per-frame steps.
 //! Alternating poses and dimensions converges slowly because they are strongly coupled (femur
-//! length against knee and hip angles). Joint bounds are enforced by projecting the steps;
-//! offsets get a weak ridge toward zero so a gauge freedom (a marker offset that the pose can
-//! absorb) stays pinned. Runs once, so it may allocate; a live solver can hand it to another
-//! thread as a [`CalibrationJob`] so the frame loop does not wait for it.
+//! length against knee and hip angles). Joint bounds are enforced by projecting the steps.
+//! Markers are weighted by their set weight. Priors keep the fit plausible where the markers
+//! cannot decide: each offset is pulled toward zero with the weight (σ/placement_sd)², σ =
+//! [`RESIDUAL_SD_M`] the expected skin-marker residual, so a bony landmark (1 cm) moves less
+//! than a cluster marker (4 cm) and a gauge freedom (an offset the pose or a dimension can
+//! absorb) stays pinned; the dimensions are held weakly toward an adult's ([`DIMS_PRIOR`]). The
+//! result says how well it is determined: the posterior standard deviation of each dimension
+//! and the condition number of the shared normal matrix, each marker's residual, and warnings
+//! (poorly determined, at a bound, implausible proportions, large residuals) that make it
+//! untrusted. Runs once, so it may allocate; a live solver can hand it to another thread as a
+//! [`CalibrationJob`] so the frame loop does not wait for it.
 
 use std::sync::Arc;
 
@@ -25,8 +32,21 @@ use crate::config::{SolverConfig, SolverError};
 const NP: usize = DIMS_START;
 /// A frame enters the window only with at least this many visible markers.
 pub const MIN_WINDOW_MARKERS: usize = 7;
-/// Weight of the ridge that keeps marker offsets near zero [m² per m²].
-const OFFSET_RIDGE: f64 = 1e-4;
+/// Expected residual of a skin marker after calibration [m]: scales the priors.
+pub const RESIDUAL_SD_M: f64 = 0.005;
+/// Prior of the dimensions (value, standard deviation) [m]: a 1.80 m adult (HuMAnS human36:
+/// hip half-width 0.090, femur 0.437, tibia 0.449; ankle height 0.08 with shoes), loosely.
+pub const DIMS_PRIOR: [(f64, f64); 4] = [(0.09, 0.02), (0.43, 0.05), (0.43, 0.05), (0.08, 0.02)];
+/// Weight of that prior [m² of squared residual per squared standard deviation]: weak, so it
+/// only holds a dimension the markers leave undetermined and biases a determined one by far
+/// less than the noise (below 1e-11 m on noise-free data).
+pub const DIMS_PRIOR_WEIGHT: f64 = 1e-10;
+/// Tibia / femur ratios outside this range are not a person's.
+pub const TIBIA_FEMUR_RATIO: (f64, f64) = (0.75, 1.25);
+/// A dimension whose posterior standard deviation exceeds this [m] is poorly determined.
+pub const DIM_SD_WARNING_M: f64 = 0.01;
+/// A calibration RMS residual above this [m] is not trusted.
+pub const RMS_WARNING_M: f64 = 0.02;
 const MAX_ITERATIONS: usize = 50;
 
 /// Result of a calibration.
@@ -41,6 +61,22 @@ pub struct Calibration {
     /// RMS marker residual over the window with the initial and the calibrated parameters [m].
     pub rms_before_m: f64,
     pub rms_m: f64,
+    /// RMS residual of each marker of the set over the window [m] (`None`: never seen).
+    pub marker_rms_m: Vec<Option<f64>>,
+    /// Posterior standard deviation of each dimension [m] (residual variance × the inverse of
+    /// the reduced normal matrix; the priors included).
+    pub dims_sd_m: [f64; 4],
+    /// Condition number of the reduced normal matrix of the shared parameters.
+    pub condition: f64,
+    /// Why the calibration should not be trusted (empty: trusted).
+    pub warnings: Vec<String>,
+}
+
+impl Calibration {
+    /// No warning was raised.
+    pub fn trusted(&self) -> bool {
+        self.warnings.is_empty()
+    }
 }
 
 /// A calibration taken out of the frame loop ([`crate::Solver::defer_calibration`]): run it
@@ -49,6 +85,9 @@ pub struct Calibration {
 pub struct CalibrationJob {
     pub(crate) model: Arc<Model>,
     pub(crate) points: Vec<BodyPoint>,
+    /// Fit weight and placement standard deviation of every marker.
+    pub(crate) weights: Vec<f64>,
+    pub(crate) placement_sd: Vec<f64>,
     pub(crate) offset_markers: Vec<usize>,
     pub(crate) window: Window,
     pub(crate) bounds: [Bounds; NQ],
@@ -65,14 +104,19 @@ pub struct CalibrationDone {
 impl CalibrationJob {
     /// Runs [`calibrate`] on the job's window.
     pub fn run(self) -> CalibrationDone {
-        let result = calibrate(
-            &self.model,
-            &self.points,
-            &self.offset_markers,
-            &self.window,
-            &self.bounds,
-            &self.cfg,
-        );
+        let problem = Problem {
+            model: &self.model,
+            base: &self.points,
+            weights: &self.weights,
+            offset_ridge: self
+                .offset_markers
+                .iter()
+                .map(|&i| (RESIDUAL_SD_M / self.placement_sd[i]).powi(2))
+                .collect(),
+            offset_markers: &self.offset_markers,
+            window: &self.window,
+        };
+        let result = calibrate(&problem, &self.bounds, &self.cfg);
         CalibrationDone {
             result,
             window: self.window,
@@ -150,11 +194,17 @@ struct Shared {
     offsets: Vec<Vector3<f64>>,
 }
 
-struct Problem<'a> {
-    model: &'a Model,
-    base: &'a [BodyPoint],
-    offset_markers: &'a [usize],
-    window: &'a Window,
+/// A calibration problem: the markers, their weights and priors, and the window.
+pub struct Problem<'a> {
+    pub model: &'a Model,
+    /// Body points before calibration, in set order.
+    pub base: &'a [BodyPoint],
+    /// Fit weight of each marker.
+    pub weights: &'a [f64],
+    /// Markers whose offsets are calibrated, and the prior weight of each.
+    pub offset_markers: &'a [usize],
+    pub offset_ridge: Vec<f64>,
+    pub window: &'a Window,
 }
 
 /// Normal-equation blocks of one frame.
@@ -177,11 +227,12 @@ impl Problem<'_> {
         pts
     }
 
-    /// Data cost ½Σ|r|², number of residual markers.
-    fn cost(&self, poses: &[Q], shared: &Shared) -> (f64, usize) {
+    /// Weighted data cost ½Σw|r|², and per marker the sum of |r|² and the count.
+    fn cost(&self, poses: &[Q], shared: &Shared) -> (f64, Vec<(f64, usize)>) {
         let pts = self.points(shared);
         let mut data = self.model.new_data();
-        let (mut cost, mut n) = (0.0, 0);
+        let mut cost = 0.0;
+        let mut per = vec![(0.0, 0usize); pts.len()];
         for (k, pose) in poses.iter().enumerate() {
             let mut q = *pose;
             q[DIMS_START..].copy_from_slice(&shared.dims);
@@ -189,17 +240,28 @@ impl Problem<'_> {
             let (obs, vis) = self.window.frame(k);
             for i in 0..pts.len() {
                 if vis[i] {
-                    cost += (self.model.point_position(&data, &q, &pts[i]) - obs[i]).norm_squared();
-                    n += 1;
+                    let d2 =
+                        (self.model.point_position(&data, &q, &pts[i]) - obs[i]).norm_squared();
+                    cost += self.weights[i] * d2;
+                    per[i].0 += d2;
+                    per[i].1 += 1;
                 }
             }
         }
-        (0.5 * cost, n)
+        (0.5 * cost, per)
     }
 
     fn objective(&self, poses: &[Q], shared: &Shared) -> f64 {
-        let ridge: f64 = shared.offsets.iter().map(|o| o.norm_squared()).sum();
-        self.cost(poses, shared).0 + 0.5 * OFFSET_RIDGE * ridge
+        let ridge: f64 = shared
+            .offsets
+            .iter()
+            .zip(&self.offset_ridge)
+            .map(|(o, w)| w * o.norm_squared())
+            .sum();
+        let dims: f64 = (0..4)
+            .map(|d| ((shared.dims[d] - DIMS_PRIOR[d].0) / DIMS_PRIOR[d].1).powi(2))
+            .sum();
+        self.cost(poses, shared).0 + 0.5 * (ridge + DIMS_PRIOR_WEIGHT * dims)
     }
 
     /// Per-frame blocks and the shared block V and gradient e_s at the current parameters.
@@ -217,9 +279,14 @@ impl Problem<'_> {
         let mut es = DVector::zeros(ns);
         for (k, s) in shared.offsets.iter().enumerate() {
             for c in 0..3 {
-                v[(4 + 3 * k + c, 4 + 3 * k + c)] += OFFSET_RIDGE;
-                es[4 + 3 * k + c] += OFFSET_RIDGE * s[c];
+                v[(4 + 3 * k + c, 4 + 3 * k + c)] += self.offset_ridge[k];
+                es[4 + 3 * k + c] += self.offset_ridge[k] * s[c];
             }
+        }
+        for d in 0..4 {
+            let w = DIMS_PRIOR_WEIGHT / DIMS_PRIOR[d].1.powi(2);
+            v[(d, d)] += w;
+            es[d] += w * (shared.dims[d] - DIMS_PRIOR[d].0);
         }
         let mut blocks = Vec::with_capacity(poses.len());
         let mut b_row = DVector::zeros(ns);
@@ -239,19 +306,20 @@ impl Problem<'_> {
                 if !vis[i] {
                     continue;
                 }
-                let r = pos[i] - obs[i];
+                let sw = self.weights[i].sqrt();
+                let r = (pos[i] - obs[i]) * sw;
                 let offset_slot = self.offset_markers.iter().position(|&m| m == i);
                 let rot = data.frame_rotation(pts[i].frame);
                 for c in 0..3 {
                     let row = &jac[3 * i + c];
-                    let a = SVector::<f64, NP>::from_fn(|j, _| row[j]);
+                    let a = SVector::<f64, NP>::from_fn(|j, _| sw * row[j]);
                     b_row.fill(0.0);
                     for d in 0..4 {
-                        b_row[d] = row[DIMS_START + d];
+                        b_row[d] = sw * row[DIMS_START + d];
                     }
                     if let Some(slot) = offset_slot {
                         for d in 0..3 {
-                            b_row[4 + 3 * slot + d] = rot[(c, d)];
+                            b_row[4 + 3 * slot + d] = sw * rot[(c, d)];
                         }
                     }
                     block.u += a * a.transpose();
@@ -280,6 +348,32 @@ impl Problem<'_> {
         es: &DVector<f64>,
         mu: f64,
     ) -> Option<(Vec<SVector<f64, NP>>, DVector<f64>)> {
+        let (s, rhs, solved) = self.reduce(blocks, v, es, mu)?;
+        let ds = s.cholesky()?.solve(&rhs);
+        let dx = solved
+            .iter()
+            .map(|(yw, ye)| {
+                let back = yw * &ds;
+                SVector::<f64, NP>::from_fn(|j, _| -(ye[j] + back[j]))
+            })
+            .collect();
+        Some((dx, ds))
+    }
+
+    /// The shared system with the per-frame blocks eliminated (Schur complement S, its right
+    /// side, and per frame U⁻¹W and U⁻¹e for the back-substitution), damped by `mu`.
+    #[allow(clippy::type_complexity)]
+    fn reduce(
+        &self,
+        blocks: &[FrameBlock],
+        v: &DMatrix<f64>,
+        es: &DVector<f64>,
+        mu: f64,
+    ) -> Option<(
+        DMatrix<f64>,
+        DVector<f64>,
+        Vec<(DMatrix<f64>, SVector<f64, NP>)>,
+    )> {
         let ns = self.n_shared();
         let mut s = v.clone();
         for i in 0..ns {
@@ -303,27 +397,18 @@ impl Problem<'_> {
             rhs += b.w.transpose() * DVector::from_column_slice(ye.as_slice());
             solved.push((yw, ye));
         }
-        let ds = s.cholesky()?.solve(&rhs);
-        let dx = solved
-            .iter()
-            .map(|(yw, ye)| {
-                let back = yw * &ds;
-                SVector::<f64, NP>::from_fn(|j, _| -(ye[j] + back[j]))
-            })
-            .collect();
-        Some((dx, ds))
+        Some((s, rhs, solved))
     }
 }
 
-/// Fits the body dimensions (and the offsets of `offset_markers`) on `window`.
+/// Fits the body dimensions (and the offsets of the problem's offset markers) on its window.
 pub fn calibrate(
-    model: &Model,
-    points: &[BodyPoint],
-    offset_markers: &[usize],
-    window: &Window,
+    problem: &Problem,
     bounds: &[Bounds; NQ],
     cfg: &SolverConfig,
 ) -> Result<Calibration, SolverError> {
+    let window = problem.window;
+    let offset_markers = problem.offset_markers;
     let needed = 1;
     if window.len() < needed {
         return Err(SolverError::NotEnoughFrames {
@@ -332,12 +417,6 @@ pub fn calibrate(
             got: window.len(),
         });
     }
-    let problem = Problem {
-        model,
-        base: points,
-        offset_markers,
-        window,
-    };
     let mut poses: Vec<Q> = window.poses.clone();
     let mut dims = [0.0; 4];
     for p in &poses {
@@ -352,7 +431,11 @@ pub fn calibrate(
         dims,
         offsets: vec![Vector3::zeros(); offset_markers.len()],
     };
-    let (cost0, n_res) = problem.cost(&poses, &shared);
+    let rms_of = |per: &[(f64, usize)]| {
+        let (sum, n) = per.iter().fold((0.0, 0), |(s, n), p| (s + p.0, n + p.1));
+        (sum / n.max(1) as f64).sqrt()
+    };
+    let rms_before_m = rms_of(&problem.cost(&poses, &shared).1);
     let mut objective = problem.objective(&poses, &shared);
     let mut mu = 1e-3;
     let mut iterations = 0;
@@ -411,14 +494,77 @@ pub fn calibrate(
             break;
         }
     }
-    let (cost, _) = problem.cost(&poses, &shared);
-    let n = n_res.max(1) as f64;
+    let (cost, per) = problem.cost(&poses, &shared);
+    let rms_m = rms_of(&per);
+    let marker_rms_m = per
+        .iter()
+        .map(|&(sum, n)| (n > 0).then(|| (sum / n as f64).sqrt()))
+        .collect();
+    // Posterior spread: residual variance per degree of freedom times diag(S⁻¹).
+    let (blocks, v, es) = problem.linearise(&poses, &shared);
+    let rows: usize = 3 * per.iter().map(|p| p.1).sum::<usize>();
+    let unknowns = NP * poses.len() + problem.n_shared();
+    let variance = 2.0 * cost / rows.saturating_sub(unknowns).max(1) as f64;
+    let (dims_sd_m, condition) = match problem.reduce(&blocks, &v, &es, 0.0) {
+        Some((s, _, _)) => {
+            let eig = s.clone().symmetric_eigenvalues();
+            let (lo, hi) = eig.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &e| {
+                (lo.min(e), hi.max(e))
+            });
+            let inv = s.try_inverse().unwrap_or_else(|| DMatrix::zeros(0, 0));
+            let sd = std::array::from_fn(|d| {
+                if inv.nrows() > d {
+                    (variance.max(RESIDUAL_SD_M.powi(2)) * inv[(d, d)].max(0.0)).sqrt()
+                } else {
+                    f64::INFINITY
+                }
+            });
+            (sd, if lo > 0.0 { hi / lo } else { f64::INFINITY })
+        }
+        None => ([f64::INFINITY; 4], f64::INFINITY),
+    };
+    let warnings = plausibility(&shared.dims, &dims_sd_m, bounds, rms_m);
     Ok(Calibration {
         dims: shared.dims,
         offsets: offset_markers.iter().copied().zip(shared.offsets).collect(),
         frames_used: window.len(),
         iterations,
-        rms_before_m: (2.0 * cost0 / n).sqrt(),
-        rms_m: (2.0 * cost / n).sqrt(),
+        rms_before_m,
+        rms_m,
+        marker_rms_m,
+        dims_sd_m,
+        condition,
+        warnings,
     })
+}
+
+/// What makes calibrated dimensions untrustworthy: poorly determined, stopped at a bound,
+/// proportions no person has, or markers not fitted.
+fn plausibility(dims: &[f64; 4], sd: &[f64; 4], bounds: &[Bounds; NQ], rms_m: f64) -> Vec<String> {
+    const NAMES: [&str; 4] = ["hip half-width", "femur", "tibia", "ankle height"];
+    let mut w = Vec::new();
+    for d in 0..4 {
+        if !(sd[d] <= DIM_SD_WARNING_M) {
+            w.push(format!(
+                "{} poorly determined (±{:.1} mm)",
+                NAMES[d],
+                sd[d] * 1e3
+            ));
+        }
+        let b = bounds[DIMS_START + d];
+        if dims[d] <= b.lo + 1e-6 || dims[d] >= b.hi - 1e-6 {
+            w.push(format!("{} at its bound ({:.3} m)", NAMES[d], dims[d]));
+        }
+    }
+    let ratio = dims[2] / dims[1];
+    if !(TIBIA_FEMUR_RATIO.0..=TIBIA_FEMUR_RATIO.1).contains(&ratio) {
+        w.push(format!(
+            "tibia {:.3} m with femur {:.3} m is not a person's proportion",
+            dims[2], dims[1]
+        ));
+    }
+    if rms_m > RMS_WARNING_M {
+        w.push(format!("markers fitted to {:.1} mm RMS only", rms_m * 1e3));
+    }
+    w
 }

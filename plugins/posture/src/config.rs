@@ -64,10 +64,25 @@ pub struct SolverConfig {
     /// In `Calibrated` mode, also estimate the local offsets of user markers (markers that are
     /// not model tags).
     pub calibrate_offsets: bool,
+    /// A marker whose residual exceeds this [m] and three times the RMS of the others is an
+    /// outlier (a swapped or ghost marker): dropped for the frame, which is solved again.
+    #[serde(default = "default_outlier_m")]
+    pub outlier_threshold_m: f64,
+    /// At most this many outliers are dropped on one frame.
+    #[serde(default = "default_max_outliers")]
+    pub max_outliers: usize,
 }
 
 fn default_target_std() -> f64 {
     0.03
+}
+
+fn default_outlier_m() -> f64 {
+    0.05
+}
+
+fn default_max_outliers() -> usize {
+    3
 }
 
 impl Default for SolverConfig {
@@ -91,6 +106,8 @@ impl Default for SolverConfig {
             match_tolerance_rad: 0.1,
             target_std: default_target_std(),
             calibrate_offsets: false,
+            outlier_threshold_m: default_outlier_m(),
+            max_outliers: default_max_outliers(),
         }
     }
 }
@@ -138,6 +155,7 @@ impl SolverConfig {
         positive("history_step_s", self.history_step_s)?;
         positive("match_tolerance_rad", self.match_tolerance_rad)?;
         positive("target_std", self.target_std)?;
+        positive("outlier_threshold_m", self.outlier_threshold_m)?;
         if self.history_s / self.history_step_s > 1e5 {
             return Err(SolverError::InvalidConfig {
                 field: "history_step_s",

@@ -5,7 +5,8 @@
 //!
 //! min ½ δᵀ(JᵀJ + W + μD)δ + (Jᵀ(T(q) − T_obs) + W(q − q_prior))ᵀδ,  lo − q ≤ δ ≤ hi − q,
 //!
-//! where only the rows of visible markers enter J, W is the optional prior (along unobserved
+//! where only the rows of visible markers enter J, each marker's rows weighted by its weight
+//! (the marker set's weight times the robust weight of the frame), W is the optional prior (along unobserved
 //! directions), μD a Levenberg-Marquardt damping (zero while steps succeed, so the method is pure
 //! Gauss-Newton near the solution), and unknowns that are not estimated have δ = 0. A step is
 //! kept only if it lowers the cost; otherwise μ grows and the subproblem is solved again. Pelvis
@@ -30,6 +31,8 @@ pub struct Observations<'a> {
     pub points: &'a [BodyPoint],
     pub positions: &'a [Point3<f64>],
     pub visible: &'a [bool],
+    /// Weight of each marker's squared residual in the cost (positive).
+    pub weights: &'a [f64],
 }
 
 /// Optional quadratic prior ½ (q − target)ᵀ W (q − target).
@@ -89,7 +92,7 @@ impl Linearisation {
         let mut cost = 0.0;
         for i in 0..obs.points.len() {
             if obs.visible[i] {
-                cost += (self.pos[i] - obs.positions[i]).norm_squared();
+                cost += obs.weights[i] * (self.pos[i] - obs.positions[i]).norm_squared();
             }
         }
         if let Some(p) = prior {
@@ -272,6 +275,12 @@ impl GaussNewton {
         decrease > BLOCKED_FRACTION * self.current.cost
     }
 
+    /// Distance model ↔ observed marker of each marker at the last linearisation [m] (also of
+    /// markers not visible, whose observed position may be stale: read with `visible`).
+    pub fn marker_residual(&self, obs: &Observations, i: usize) -> f64 {
+        (self.current.pos[i] - obs.positions[i]).norm()
+    }
+
     /// Residual statistics at the current linearisation; returns the largest residual.
     fn residuals(&self, obs: &Observations, outcome: &mut Outcome) -> f64 {
         let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0u32);
@@ -301,6 +310,7 @@ impl GaussNewton {
             if !obs.visible[i] {
                 continue;
             }
+            let w = obs.weights[i];
             for row in &self.current.jac[3 * i..3 * i + 3] {
                 let mut n = 0;
                 for c in 0..NQ {
@@ -312,7 +322,7 @@ impl GaussNewton {
                 }
                 for a in 0..n {
                     let target = &mut acc[nz[a]];
-                    let va = vals[a];
+                    let va = w * vals[a];
                     for b in 0..=a {
                         target[nz[b]] += va * vals[b];
                     }
@@ -343,7 +353,7 @@ impl GaussNewton {
             if !obs.visible[i] {
                 continue;
             }
-            let r = self.current.pos[i] - obs.positions[i];
+            let r = (self.current.pos[i] - obs.positions[i]) * obs.weights[i];
             for c in 0..3 {
                 let row = &self.current.jac[3 * i + c];
                 for k in 0..NQ {

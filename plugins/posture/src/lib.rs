@@ -38,6 +38,7 @@
 
 pub mod angles;
 pub mod calibration;
+pub mod clinical;
 pub mod cold_start;
 pub mod config;
 pub mod gauss_newton;
@@ -50,9 +51,11 @@ pub mod qp;
 pub mod report;
 pub mod solver;
 pub mod study;
+pub mod subject;
 
 pub use calibration::{Calibration, CalibrationDone, CalibrationJob};
 pub use config::{DimensionMode, SolverConfig, SolverError};
 pub use observability::{Analysis, Observability};
 pub use report::{N_SINGULAR, Posture, PostureFlags, SolveReport};
 pub use solver::Solver;
+pub use subject::{MarkerNoise, Subject, SubjectError, calibrate_frames, marker_noise};

@@ -43,6 +43,12 @@ impl PostureFlags {
     /// The prior's target along the unobserved directions came from motion matching (a past
     /// posture of the history), not from the last fully observed posture.
     pub const MOTION_MATCHED: u32 = 1 << 11;
+    /// Markers were dropped as outliers on this frame (their residual stood out; see
+    /// [`SolveReport::outliers`]).
+    pub const OUTLIERS_DROPPED: u32 = 1 << 12;
+    /// The warm-started solve did not fit (not converged or a residual above the outlier
+    /// threshold) and a restart from the rigidly aligned standing posture fitted better.
+    pub const RESTARTED: u32 = 1 << 13;
 
     pub fn contains(self, bit: u32) -> bool {
         self.0 & bit != 0
@@ -90,6 +96,9 @@ pub struct SolveReport {
     /// within a few noise-resolved units of zero; see [`crate::observability`]).
     #[serde(default)]
     pub damped_directions: u32,
+    /// Markers dropped as outliers on this frame (not counted in `markers_used`).
+    #[serde(default)]
+    pub outliers: u32,
     pub flags: PostureFlags,
     /// Wall time of the solve [µs].
     pub solve_time_us: f64,

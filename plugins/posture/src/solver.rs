@@ -29,7 +29,16 @@
 //! [`NOISE_TIME_S`]; restarted after the calibration), so the damping is that of a Gaussian
 //! prior of standard deviation `target_std` around the target, and vanishes with noise-free
 //! markers. Along damped directions the target is the motion matched posture as for
-//! unobserved ones, or else the prediction. After the warm-up, `solve` allocates nothing.
+//! unobserved ones, or else the prediction.
+//!
+//! Real markers fail: a swapped or ghost marker stands out by its residual. After a fit, the
+//! marker whose residual exceeds `outlier_threshold_m` and three times the RMS of the others is
+//! dropped for the frame and the frame solved again (up to `max_outliers` times); markers are
+//! weighted by their set weight. A warm solve that still does not fit (not converged, or a
+//! residual above the threshold) is tried once more from the rigidly aligned standing posture
+//! and the better fit kept (`RESTARTED`); a frame that fits neither way is flagged and does not
+//! become the state the next frame is predicted from. The residual of each marker of the last
+//! frame is kept ([`Solver::marker_residuals`]). After the warm-up, `solve` allocates nothing.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -84,6 +93,12 @@ pub struct Solver {
     positions: Vec<Point3<f64>>,
     visible: Vec<bool>,
     last_visible: Vec<bool>,
+    /// Fit weight of each marker (the set's weights).
+    weights: Vec<f64>,
+    /// Residual of each marker on the last frame [m]; NaN when not used (hidden or dropped).
+    residuals: Vec<f64>,
+    /// Markers dropped as outliers on the last frame.
+    dropped: Vec<bool>,
     gn: GaussNewton,
     /// Model workspace of the cold-start alignment.
     cold_data: Data,
@@ -138,6 +153,7 @@ impl Solver {
     ) -> Result<Solver, SolverError> {
         cfg.validate()?;
         let n = set.len();
+        let weights = set.weights().to_vec();
         let mut bounds = *model.limits(cfg.limits);
         for (i, b) in bounds.iter_mut().enumerate() {
             if is_rotation(i) {
@@ -172,6 +188,9 @@ impl Solver {
             positions: vec![Point3::origin(); n],
             visible: vec![false; n],
             last_visible: vec![false; n],
+            weights,
+            residuals: vec![f64::NAN; n],
+            dropped: vec![false; n],
             observability: Observability::new(),
             prior: SMatrix::zeros(),
             prior_directions: 0,
@@ -216,6 +235,17 @@ impl Solver {
         self.dims_value
     }
 
+    /// Residual of each set marker on the last solved frame [m], in set order; NaN for markers
+    /// not used (hidden, or dropped as outliers: [`Solver::dropped_outliers`]).
+    pub fn marker_residuals(&self) -> &[f64] {
+        &self.residuals
+    }
+
+    /// Which set markers were dropped as outliers on the last solved frame.
+    pub fn dropped_outliers(&self) -> &[bool] {
+        &self.dropped
+    }
+
     /// Checks that frames with these labels can be solved (every required marker present).
     pub fn check_labels(&self, labels: &[String]) -> Result<(), SolverError> {
         self.set
@@ -225,6 +255,16 @@ impl Solver {
                 set: self.set.name().to_string(),
                 reason: e.to_string(),
             })
+    }
+
+    /// Holds the body dimensions at `dims` from now on (a calibrated subject): no calibration
+    /// window is collected.
+    pub fn fix_dims(&mut self, dims: [f64; 4]) {
+        self.dims_value = dims;
+        self.predictor.set_dims(&dims);
+        // The residuals so far measured the model before calibration, not the noise.
+        self.noise = None;
+        self.dims = Dims::Fixed;
     }
 
     /// Forgets the motion history: the next frame starts cold (the calibration is kept).
@@ -282,6 +322,8 @@ impl Solver {
         if !self.labels_ok || n_visible < self.cfg.min_markers {
             flags.insert(PostureFlags::HELD_PREDICTION | PostureFlags::NOT_CONVERGED);
             self.predictor.hold(frame.time, self.cfg.velocity_decay_s);
+            self.residuals.fill(f64::NAN);
+            self.dropped.fill(false);
             let report = SolveReport {
                 markers_used: n_visible as u32,
                 unknowns: free.iter().filter(|f| **f).count() as u32,
@@ -292,49 +334,70 @@ impl Solver {
             return Posture { q: pred, report };
         }
 
-        // A new occlusion pattern (or a cold start) can change what is observed: analyse at the
-        // prediction before solving so the prior is there from the first iteration.
-        if cold || self.visible != self.last_visible {
-            self.observability.invalidate();
-            let obs = Observations {
-                points: &self.points,
-                positions: &self.positions,
-                visible: &self.visible,
-            };
-            let normal = self.gn.normal_matrix_at(&self.model, &pred, &obs, &free);
-            let a = self.observability.analyse(normal, &free, &self.cfg, lambda);
-            self.set_prior(&a, lambda);
-        }
-        self.last_visible.copy_from_slice(&self.visible);
-
         let mut q = pred;
-        let mut outcome = self.fit(&pred, &free, &mut q);
-        let mut analysis =
-            self.observability
-                .analyse(self.gn.normal_matrix(), &free, &self.cfg, lambda);
-        if analysis.null_directions != self.prior_directions {
-            // What the solution sees differs from what the prediction saw: solve again with
-            // the prior of the solution.
-            self.set_prior(&analysis, lambda);
-            let first = outcome.iterations;
+        let (mut outcome, mut analysis) = self.solve_visible(&pred, &free, cold, lambda, &mut q);
+        let mut outliers = 0u32;
+        self.dropped.fill(false);
+        while (outliers as usize) < self.cfg.max_outliers
+            && n_visible - (outliers as usize) > self.cfg.min_markers
+        {
+            let Some(worst) = self.outlier() else { break };
+            self.visible[worst] = false;
+            self.dropped[worst] = true;
+            outliers += 1;
             q = pred;
-            outcome = self.fit(&pred, &free, &mut q);
+            let first = outcome.iterations;
+            (outcome, analysis) = self.solve_visible(&pred, &free, true, lambda, &mut q);
             outcome.iterations += first;
-            analysis =
-                self.observability
-                    .analyse(self.gn.normal_matrix(), &free, &self.cfg, lambda);
         }
-        self.set_prior(&analysis, lambda);
+        if outliers > 0 {
+            flags.insert(PostureFlags::OUTLIERS_DROPPED);
+        }
+        if !cold && !self.fits(&outcome) {
+            // Try once from scratch: standing, placed rigidly onto the markers.
+            let mut restart = with_dims(&standing(), self.dims_value);
+            align_pelvis(
+                &self.model,
+                &mut self.cold_data,
+                &self.points,
+                &self.positions,
+                &self.visible,
+                &mut restart,
+            );
+            let mut q2 = restart;
+            let (o2, a2) = self.solve_visible(&restart, &free, true, lambda, &mut q2);
+            if self.fits(&o2) || o2.residual_rms_m < outcome.residual_rms_m {
+                flags.insert(PostureFlags::RESTARTED);
+                outcome = Outcome {
+                    iterations: outcome.iterations + o2.iterations,
+                    ..o2
+                };
+                analysis = a2;
+                q = q2;
+            } else {
+                // Back to the warm solution: its prior and linearisation.
+                let mut q1 = pred;
+                (outcome, analysis) = self.solve_visible(&pred, &free, true, lambda, &mut q1);
+                q = q1;
+            }
+        }
+        self.store_residuals();
+        let good = self.fits(&outcome);
 
         self.fill_flags(&outcome, &analysis, &mut flags);
         let unobserved = (self.prior_directions > 0).then_some(self.observability.projector());
-        self.predictor
-            .update(frame.time, &q, unobserved, self.cfg.velocity_decay_s);
-        if self.prior_directions == 0 && outcome.converged {
+        if good || cold {
+            self.predictor
+                .update(frame.time, &q, unobserved, self.cfg.velocity_decay_s);
+        } else {
+            // Not a state to predict from: the next frame starts from the last good one.
+            self.predictor.hold(frame.time, self.cfg.velocity_decay_s);
+        }
+        if self.prior_directions == 0 && good {
             self.anchor = Some(q);
             self.history.push(frame.time, &q);
         }
-        if outcome.converged && complete {
+        if good && complete && outliers == 0 {
             self.update_noise(frame.time, &outcome, &analysis);
         }
         if self.matched {
@@ -354,10 +417,109 @@ impl Solver {
             null_dofs: analysis.null_dofs,
             null_directions: analysis.null_directions,
             damped_directions: analysis.damped_directions,
+            outliers,
             flags,
             solve_time_us: started.elapsed().as_secs_f64() * 1e6,
         };
         Posture { q, report }
+    }
+
+    /// Fits `q` (starting at `start`) to the visible markers: the observability analysis and
+    /// prior before (when `reanalyse`, or the occlusion pattern changed) and after, solving
+    /// again when the solution sees other unobserved directions than the start did.
+    fn solve_visible(
+        &mut self,
+        start: &Q,
+        free: &[bool; NQ],
+        reanalyse: bool,
+        lambda: f64,
+        q: &mut Q,
+    ) -> (Outcome, Analysis) {
+        // A new occlusion pattern (or a cold start) can change what is observed: analyse at the
+        // start before solving so the prior is there from the first iteration.
+        if reanalyse || self.visible != self.last_visible {
+            self.observability.invalidate();
+            let obs = Observations {
+                points: &self.points,
+                positions: &self.positions,
+                visible: &self.visible,
+                weights: &self.weights,
+            };
+            let normal = self.gn.normal_matrix_at(&self.model, start, &obs, free);
+            let a = self.observability.analyse(normal, free, &self.cfg, lambda);
+            self.set_prior(&a, lambda);
+        }
+        self.last_visible.copy_from_slice(&self.visible);
+
+        *q = *start;
+        let mut outcome = self.fit(start, free, q);
+        let mut analysis =
+            self.observability
+                .analyse(self.gn.normal_matrix(), free, &self.cfg, lambda);
+        if analysis.null_directions != self.prior_directions {
+            // What the solution sees differs from what the start saw: solve again with the
+            // prior of the solution.
+            self.set_prior(&analysis, lambda);
+            let first = outcome.iterations;
+            *q = *start;
+            outcome = self.fit(start, free, q);
+            outcome.iterations += first;
+            analysis = self
+                .observability
+                .analyse(self.gn.normal_matrix(), free, &self.cfg, lambda);
+        }
+        self.set_prior(&analysis, lambda);
+        (outcome, analysis)
+    }
+
+    /// Whether a solve fits: converged, every residual within the outlier threshold.
+    fn fits(&self, o: &Outcome) -> bool {
+        o.converged && o.residual_max_m <= self.cfg.outlier_threshold_m
+    }
+
+    /// The visible marker whose residual (at the last linearisation) exceeds the outlier
+    /// threshold and three times the RMS of the other visible markers' residuals.
+    fn outlier(&self) -> Option<usize> {
+        let obs = Observations {
+            points: &self.points,
+            positions: &self.positions,
+            visible: &self.visible,
+            weights: &self.weights,
+        };
+        let (mut worst, mut worst_r, mut sum2, mut n) = (None, 0.0, 0.0, 0usize);
+        for i in 0..self.points.len() {
+            if self.visible[i] {
+                let r = self.gn.marker_residual(&obs, i);
+                sum2 += r * r;
+                n += 1;
+                if r > worst_r {
+                    worst_r = r;
+                    worst = Some(i);
+                }
+            }
+        }
+        if n < 2 || worst_r <= self.cfg.outlier_threshold_m {
+            return None;
+        }
+        let others = ((sum2 - worst_r * worst_r).max(0.0) / (n - 1) as f64).sqrt();
+        worst.filter(|_| worst_r > 3.0 * others)
+    }
+
+    /// Keeps the residual of each used marker of the last linearisation (NaN for the others).
+    fn store_residuals(&mut self) {
+        let obs = Observations {
+            points: &self.points,
+            positions: &self.positions,
+            visible: &self.visible,
+            weights: &self.weights,
+        };
+        for i in 0..self.points.len() {
+            self.residuals[i] = if self.visible[i] {
+                self.gn.marker_residual(&obs, i)
+            } else {
+                f64::NAN
+            };
+        }
     }
 
     /// Which unknowns are estimated on this frame.
@@ -448,6 +610,7 @@ impl Solver {
             points: &self.points,
             positions: &self.positions,
             visible: &self.visible,
+            weights: &self.weights,
         };
         // The prediction moved along the unobserved directions toward the matched past
         // posture; without a match, translations and dimensions follow the prediction and
@@ -556,6 +719,10 @@ impl Solver {
             },
             model: self.model.clone(),
             points: self.points.clone(),
+            weights: self.weights.clone(),
+            placement_sd: (0..self.set.len())
+                .map(|i| self.set.placement_sd(i))
+                .collect(),
             window,
             bounds: self.bounds,
             cfg: self.cfg.clone(),
@@ -588,12 +755,8 @@ impl Solver {
                 for &(i, offset) in &c.offsets {
                     self.points[i] = self.points[i].offset_by(offset);
                 }
-                self.dims_value = c.dims;
-                self.predictor.set_dims(&c.dims);
-                // The residuals so far measured the model before calibration, not the noise.
-                self.noise = None;
+                self.fix_dims(c.dims);
                 self.calibration = Some(c);
-                self.dims = Dims::Fixed;
                 self.announce_calibration = true;
                 true
             }

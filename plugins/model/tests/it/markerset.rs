@@ -144,3 +144,136 @@ fn from_tags_builds_a_set() {
     assert_eq!(set.labels().to_vec(), labels(&["T01", "T02", "T03", "T04"]));
     assert!(MarkerSet::from_tags(&model, "bad", &[25]).is_err());
 }
+
+/// Every built-in lab protocol loads, and its markers sit where the protocol puts them on a
+/// standing BIP: pelvis markers at pelvis height, knee and ankle markers lateral of the joint
+/// centres, heels behind and toes in front of the ankles, near the ground.
+#[test]
+fn lab_protocols_load_and_place_their_markers_anatomically() {
+    let model = Model::bip2000();
+    let q = standing();
+    let mut data = model.new_data();
+    model.forward_kinematics(&mut data, &q);
+    for name in ["plug-in-gait", "opensim-gait2354", "joint-centres"] {
+        let set = MarkerSet::builtin(name, &model).expect("built in");
+        assert_eq!(set.name(), name);
+        let at = |label: &str| {
+            let i = set
+                .index_of(label)
+                .unwrap_or_else(|| panic!("{name} lacks {label}"));
+            model.point_position(&data, &q, &set.points()[i])
+        };
+        let (rasi, heel, toe) = match name {
+            "plug-in-gait" => (at("RASI"), at("RHEE"), at("RTOE")),
+            "opensim-gait2354" => (at("R.ASIS"), at("R.Heel"), at("R.Toe.Tip")),
+            _ => (at("RASI"), at("RCAL"), at("RMT2")),
+        };
+        assert!(
+            rasi.y > 0.95 && rasi.y < 1.05 && rasi.x > 0.0 && rasi.z > 0.08,
+            "{name} {rasi}"
+        );
+        assert!(
+            heel.x < -0.04 && toe.x > 0.1 && heel.y < 0.07 && toe.y < 0.07,
+            "{name}"
+        );
+        assert!(
+            heel.z > 0.05 && toe.z > 0.05,
+            "{name}: right foot markers on the right"
+        );
+        for (i, w) in set.weights().iter().enumerate() {
+            assert!(*w > 0.0 && set.placement_sd(i) > 0.0);
+        }
+    }
+    let pig = MarkerSet::builtin("plug-in-gait", &model).unwrap();
+    let knee = model.point_position(&data, &q, &model.tag_point(5));
+    let rkne = model.point_position(&data, &q, &pig.points()[pig.index_of("RKNE").unwrap()]);
+    assert!((rkne - knee - nalgebra::Vector3::new(0.0, 0.0, 0.06)).norm() < 1e-12);
+    // Heel and toe markers follow the ankle height (affine in q25).
+    let mut low = q;
+    low[24] = 0.06;
+    model.forward_kinematics(&mut data, &low);
+    let i = pig.index_of("RTOE").unwrap();
+    let toe_low = model.point_position(&data, &low, &pig.points()[i]);
+    model.forward_kinematics(&mut data, &q);
+    let toe = model.point_position(&data, &q, &pig.points()[i]);
+    assert!(
+        ((toe.y - toe_low.y) - 0.0).abs() < 1e-12,
+        "the toe stays 2 cm above the sole"
+    );
+}
+
+#[test]
+fn labels_match_ignoring_case_and_a_vicon_subject_prefix() {
+    let model = Model::bip2000();
+    let pig = MarkerSet::builtin("plug-in-gait", &model).unwrap();
+    assert_eq!(pig.index_of("Subject01:LASI"), pig.index_of("LASI"));
+    assert_eq!(pig.index_of("lasi "), pig.index_of("LASI"));
+    assert!(pig.index_of("A22:LHipAngles").is_none());
+    let input = labels(&[
+        "A22:RKNE",
+        "A22:LKNE",
+        "A22:RANK",
+        "A22:LANK",
+        "A22:RASI",
+        "A22:LASI",
+        "A22:RTOE",
+        "A22:LTOE",
+        "A22:SACR",
+        "A22:LHipAngles",
+    ]);
+    let m = pig.matching(&input);
+    assert!(m.fits(), "{m:?}");
+    assert_eq!(m.found.len(), 9);
+    assert_eq!(m.unused, ["A22:LHipAngles"]);
+    assert!(m.missing_optional.contains(&"RTHI".to_string()));
+    assert!(pig.resolve(&input).is_ok());
+}
+
+#[test]
+fn the_protocol_is_detected_from_the_labels_and_a_misfit_says_what_is_lacking() {
+    let model = Model::bip2000();
+    let pig = labels(&[
+        "RASI",
+        "LASI",
+        "SACR",
+        "RTHI",
+        "LTHI",
+        "RKNE",
+        "LKNE",
+        "RTIB",
+        "LTIB",
+        "RANK",
+        "LANK",
+        "RTOE",
+        "LTOE",
+        "LHipAngles",
+    ]);
+    let d = MarkerSet::detect(&pig, &model);
+    assert_eq!(d.set.as_ref().map(|s| s.name()), Some("plug-in-gait"));
+    let jc = labels(&[
+        "RASI", "LASI", "RPSI", "LPSI", "RTH1", "RCAL", "LCAL", "RMT1", "LMT1", "LHJC", "RHJC",
+        "LKJC", "RKJC", "LAJC", "RAJC",
+    ]);
+    let d = MarkerSet::detect(&jc, &model);
+    assert_eq!(d.set.as_ref().map(|s| s.name()), Some("joint-centres"));
+    let tags: Vec<String> = (1..=19).map(|i| format!("T{i:02}")).collect();
+    assert_eq!(
+        MarkerSet::detect(&tags, &model).set.unwrap().name(),
+        "all19"
+    );
+    let r13 = MarkerSet::report13(&model).labels().to_vec();
+    assert_eq!(
+        MarkerSet::detect(&r13, &model).set.unwrap().name(),
+        "report13"
+    );
+    // A recording of another protocol: nothing fits; the closest set and its lacks are named.
+    let odd = labels(&["RASI", "LASI", "RKNE", "LKNE", "HEAD1"]);
+    let d = MarkerSet::detect(&odd, &model);
+    assert!(d.set.is_none());
+    assert_eq!(d.ranking[0].set, "plug-in-gait");
+    let text = d.explain();
+    assert!(
+        text.contains("plug-in-gait") && text.contains("RANK"),
+        "{text}"
+    );
+}
