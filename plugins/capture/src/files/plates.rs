@@ -118,7 +118,8 @@ pub struct ForcePlates {
     pub samples_per_frame: usize,
     /// Vertical force (N) below which the centre of pressure and free moment are not given.
     pub cop_threshold_n: f64,
-    /// Plates declared but not usable (bad parameters, missing channels), and why.
+    /// Plates declared but not usable (bad parameters, missing channels) and why, and plates
+    /// whose surface is not level with the up axis (a file whose up axis is not the one read).
     pub warnings: Vec<String>,
 }
 
@@ -167,6 +168,13 @@ impl ForcePlates {
             match plate {
                 Ok(p) => {
                     p.channels.iter().for_each(|&c| taken[c] = true);
+                    if p.rotation.column(2).dot(&out.up).abs() < 0.9 {
+                        out.warnings.push(format!(
+                            "force plate {}: its surface is not level with the lab's up axis {} \
+                             (give the lab's vertical axis: --up)",
+                            p.number, conversion.axes.up
+                        ));
+                    }
                     out.plates.push(p);
                 }
                 Err(why) => out.warnings.push(format!("force plate {}: {why}", i + 1)),
