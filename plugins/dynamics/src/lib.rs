@@ -14,5 +14,6 @@ pub mod filter;
 pub mod nnls;
 pub mod rnea;
 pub mod series;
+pub mod sim;
 
 pub use rnea::InverseDynamics;

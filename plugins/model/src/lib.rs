@@ -29,12 +29,15 @@
 //! assert_eq!(jac[3 * 4 + 1][16], 1.0); // right hip (T07) rises with q17, the pelvis height
 //! ```
 
+pub mod actuators;
 pub mod affine;
 pub mod body_point;
+pub mod feet;
 pub mod kinematics;
 pub mod limits;
 pub mod markerset;
 pub mod model;
+pub mod mjcf;
 pub mod model_file;
 pub mod urdf;
 

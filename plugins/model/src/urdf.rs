@@ -11,12 +11,14 @@
 //! Inertias are about the centre of mass; eigenvalues below [`MIN_INERTIA`] (the coarse source
 //! data makes some light solids slightly indefinite) are raised to it. Every tag is a fixed link
 //! named after it (`T01` …). A frame carrying nothing (no joint, mass, tag or child) is left out.
-//! Links get a cylinder to each child joint and tag as visual geometry (a stick figure).
+//! Links get a cylinder to each child joint and tag as visual geometry (a stick figure); each foot
+//! gets its collision box ([`crate::feet`]).
 
 use std::fmt::Write;
 
 use nalgebra::{Matrix3, SymmetricEigen, UnitQuaternion, Vector3};
 
+use crate::feet::FootBox;
 use crate::limits::LimitSet;
 use crate::model::{Joint, Model};
 use crate::{Q, with_dims};
@@ -49,11 +51,15 @@ pub fn export(model: &Model, dims: [f64; 4]) -> String {
         dims
     );
     let _ = writeln!(out, r#"<robot name="{}">"#, model.name());
+    // A model without the sole-corner tags simply has no collision geometry.
+    let feet: Vec<FootBox> = crate::feet::foot_boxes(model, &q0)
+        .map(Vec::from)
+        .unwrap_or_default();
     for j in 0..model.n_frames() {
         if j != 0 && carries_nothing(model, j) {
             continue;
         }
-        write_link(&mut out, model, j, &q0);
+        write_link(&mut out, model, j, &q0, &feet);
         if j == 0 {
             continue;
         }
@@ -116,7 +122,7 @@ pub fn export(model: &Model, dims: [f64; 4]) -> String {
     out
 }
 
-fn carries_nothing(model: &Model, j: usize) -> bool {
+pub(crate) fn carries_nothing(model: &Model, j: usize) -> bool {
     let f = model.frame(j);
     f.joint() == Joint::Fixed
         && f.body().mass == 0.0
@@ -124,18 +130,25 @@ fn carries_nothing(model: &Model, j: usize) -> bool {
         && !(0..model.n_tags()).any(|t| model.tag_point(t).frame == j)
 }
 
-/// Origin of the joint of frame `j` in its antecedent: translation and URDF roll-pitch-yaw.
-fn joint_origin(model: &Model, j: usize, q0: &Q) -> (Vector3<f64>, Vector3<f64>) {
+/// Placement of frame `j` in its antecedent at `q0` (joint values zero):
+/// `Rot_x(α)·Trans_x(r)·Rot_z(θ0)·Trans_z(λ0)` as a translation and a rotation.
+pub(crate) fn placement(model: &Model, j: usize, q0: &Q) -> (Vector3<f64>, UnitQuaternion<f64>) {
     let f = model.frame(j);
     let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), f.alpha())
         * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), f.theta().eval(q0));
     let xyz =
         Vector3::new(f.r().eval(q0), 0.0, 0.0) + rot * Vector3::new(0.0, 0.0, f.lambda().eval(q0));
+    (xyz, rot)
+}
+
+/// Origin of the joint of frame `j` in its antecedent: translation and URDF roll-pitch-yaw.
+fn joint_origin(model: &Model, j: usize, q0: &Q) -> (Vector3<f64>, Vector3<f64>) {
+    let (xyz, rot) = placement(model, j, q0);
     let (roll, pitch, yaw) = rot.euler_angles();
     (xyz, Vector3::new(roll, pitch, yaw))
 }
 
-fn write_link(out: &mut String, model: &Model, j: usize, q0: &Q) {
+fn write_link(out: &mut String, model: &Model, j: usize, q0: &Q, feet: &[FootBox]) {
     let name = model.frame_name(j);
     let body = model.frame(j).body();
     // Sticks to the child joints (not along the virtual pelvis translations) and to the tags.
@@ -196,6 +209,20 @@ fn write_link(out: &mut String, model: &Model, j: usize, q0: &Q) {
         );
         let _ = writeln!(out, "    </visual>");
     }
+    for f in feet.iter().filter(|f| f.frame == j) {
+        let _ = writeln!(out, "    <collision>");
+        let _ = writeln!(
+            out,
+            r#"      <origin xyz="{}" rpy="0 0 0"/>"#,
+            triple(&f.center)
+        );
+        let _ = writeln!(
+            out,
+            r#"      <geometry><box size="{}"/></geometry>"#,
+            triple(&(f.half_extents * 2.0))
+        );
+        let _ = writeln!(out, "    </collision>");
+    }
     let _ = writeln!(out, "  </link>");
 }
 
@@ -210,7 +237,7 @@ pub fn positive_inertia(inertia: &Matrix3<f64>) -> Matrix3<f64> {
     eig.eigenvectors * Matrix3::from_diagonal(&clamped) * eig.eigenvectors.transpose()
 }
 
-fn triple(v: &Vector3<f64>) -> String {
+pub(crate) fn triple(v: &Vector3<f64>) -> String {
     // Rounding noise of the zero entries (1e-16, -0) is written as 0.
     let clean = |x: f64| if x.abs() < 1e-12 { 0.0 } else { x };
     format!("{} {} {}", clean(v.x), clean(v.y), clean(v.z))
@@ -229,6 +256,29 @@ mod tests {
         assert!((fixed[(0, 0)] - 1e-2).abs() < 1e-12 && (fixed[(2, 2)] - 2e-2).abs() < 1e-12);
         let good = Matrix3::from_diagonal(&Vector3::new(0.1, 0.2, 0.3));
         assert_eq!(positive_inertia(&good), good);
+    }
+
+    #[test]
+    fn each_foot_has_its_collision_box() {
+        let urdf = export(&Model::bip2000(), crate::NOMINAL_DIMS);
+        assert_eq!(urdf.matches("<collision>").count(), 2);
+        let sizes: Vec<Vec<f64>> = urdf
+            .split(r#"<box size=""#)
+            .skip(1)
+            .map(|s| {
+                s.split('"')
+                    .next()
+                    .unwrap()
+                    .split(' ')
+                    .map(|v| v.parse().unwrap())
+                    .collect()
+            })
+            .collect();
+        assert_eq!(sizes.len(), 2);
+        for s in sizes {
+            assert!((s[0] - 0.02).abs() < 1e-12 && (s[1] - 0.18).abs() < 1e-12);
+            assert!((s[2] - 0.29).abs() < 1e-12, "{s:?}");
+        }
     }
 
     #[test]

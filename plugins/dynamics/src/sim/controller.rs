@@ -1,0 +1,159 @@
+//! The tracking controller: feedforward torques from our inverse dynamics of the reference, PD on
+//! the joint error, and the optional bounded PD assist at the pelvis.
+//!
+//! Feedforward: `τ_ff = RNEA(q_ref, q̇_ref, q̈_ref)[q1..q15] − Jᵀ F_c`, where `F_c` are the
+//! contact forces that best explain the reference's base wrench ([`crate::contact`], computed on
+//! the reference kinematics, so no loop through the simulated contacts: feeding the measured
+//! forces back moved the centre of pressure to a heel and kept it there). The PD corrects the
+//! rest.
+//!
+//! PD without torque limits is *implicit* (stable PD): rapier integrates the joint spring
+//! (stiffness `kp`, rest = the reference at the end of the step) and the joint damping `kd`
+//! implicitly in its multibody mass matrix, and we add `kd · q̇_ref` explicitly, so the applied
+//! torque is exactly `τ_ff + kp (q_ref − q⁺) + kd (q̇_ref − q̇⁺)` on the end-of-step state (one
+//! substep). This stays stable on the light ankle links even without armature. With torque
+//! limits the PD is explicit on the start-of-step state, then clamped.
+
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+
+use super::build::NJ;
+
+/// Joint PD gains.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gains {
+    /// Stiffness per joint q1..q15 [N·m/rad].
+    pub kp: [f64; NJ],
+    /// Damping per joint [N·m·s/rad].
+    pub kd: [f64; NJ],
+}
+
+impl Default for Gains {
+    /// 3000 N·m/rad and 60 N·m·s/rad on every joint (see `docs/dynamics.md`).
+    fn default() -> Self {
+        Self {
+            kp: [3000.0; NJ],
+            kd: [60.0; NJ],
+        }
+    }
+}
+
+/// Gains and bounds of the pelvis assist.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AssistGains {
+    /// Translational stiffness [N/m] and damping [N·s/m] on the pelvis centre of mass.
+    pub kp: f64,
+    pub kd: f64,
+    /// Rotational stiffness [N·m/rad] and damping [N·m·s/rad] on the pelvis orientation.
+    pub kr: f64,
+    pub dr: f64,
+    /// Largest force [N] and moment [N·m] the assist may apply.
+    pub force_max: f64,
+    pub moment_max: f64,
+}
+
+impl Default for AssistGains {
+    /// 20 kN/m, 2 kN·s/m; 2 kN·m/rad, 200 N·m·s/rad; at most 500 N (about half BIP's weight)
+    /// and 200 N·m.
+    fn default() -> Self {
+        Self {
+            kp: 20_000.0,
+            kd: 2_000.0,
+            kr: 2_000.0,
+            dr: 200.0,
+            force_max: 500.0,
+            moment_max: 200.0,
+        }
+    }
+}
+
+/// The pelvis's centre of mass and orientation, with their velocities (world).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BaseState {
+    pub com: Vector3<f64>,
+    pub rotation: UnitQuaternion<f64>,
+    pub velocity: Vector3<f64>,
+    pub angular: Vector3<f64>,
+}
+
+/// The assist wrench at the pelvis centre of mass (force, moment), bounded.
+pub(crate) fn assist(
+    g: &AssistGains,
+    now: &BaseState,
+    target: &BaseState,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let err = target.rotation * now.rotation.inverse();
+    let force = (target.com - now.com) * g.kp + (target.velocity - now.velocity) * g.kd;
+    let moment = err.scaled_axis() * g.kr + (target.angular - now.angular) * g.dr;
+    (
+        clamp_norm(force, g.force_max),
+        clamp_norm(moment, g.moment_max),
+    )
+}
+
+fn clamp_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
+    let n = v.norm();
+    if n > max { v * (max / n) } else { v }
+}
+
+/// q19..q21 (roll, yaw, pitch) of a pelvis rotation `r` given the rotation at q = 0, `r0`:
+/// `r·r0ᵀ = R_Y(q20)·R_Z(q21)·R_X(q19)` (reference §1.2).
+pub(crate) fn pelvis_angles(r: &Rotation3<f64>, r0: &Rotation3<f64>) -> [f64; 3] {
+    let m = (r * r0.inverse()).into_inner();
+    let yaw = (-m[(2, 0)]).atan2(m[(0, 0)]);
+    let pitch = m[(1, 0)].clamp(-1.0, 1.0).asin();
+    let roll = (-m[(1, 2)]).atan2(m[(1, 1)]);
+    [roll, yaw, pitch]
+}
+
+/// The angle `a + 2πk` nearest to `near`.
+pub(crate) fn unwrap_near(a: f64, near: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    a + tau * ((near - a) / tau).round()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bip_model::{Model, standing};
+
+    #[test]
+    fn pelvis_angles_invert_the_model() {
+        let model = Model::bip2000();
+        let mut data = model.new_data();
+        let q0 = standing();
+        model.forward_kinematics(&mut data, &q0);
+        let r0 = Rotation3::from_matrix_unchecked(*data.frame_rotation(6));
+        let mut q = q0;
+        q[18] = 0.3;
+        q[19] = -2.5;
+        q[20] = 0.4;
+        model.forward_kinematics(&mut data, &q);
+        let r = Rotation3::from_matrix_unchecked(*data.frame_rotation(6));
+        let a = pelvis_angles(&r, &r0);
+        for (k, i) in [18, 19, 20].into_iter().enumerate() {
+            assert!(
+                (a[k] - q[i]).abs() < 1e-12,
+                "q{}: {} vs {}",
+                i + 1,
+                a[k],
+                q[i]
+            );
+        }
+        assert!((unwrap_near(0.1, 6.3) - (0.1 + std::f64::consts::TAU)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn assist_is_bounded_and_points_to_the_target() {
+        let at = |x: f64| BaseState {
+            com: Vector3::new(x, 1.0, 0.0),
+            rotation: UnitQuaternion::identity(),
+            velocity: Vector3::zeros(),
+            angular: Vector3::zeros(),
+        };
+        let g = AssistGains::default();
+        let (f, m) = assist(&g, &at(0.0), &at(0.001));
+        assert!((f.x - 20.0).abs() < 1e-9 && m.norm() == 0.0);
+        let (f, _) = assist(&g, &at(0.0), &at(1.0));
+        assert!((f.norm() - g.force_max).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,287 @@
+//! The reference motion the simulation tracks: postures (time, q) with velocities and
+//! accelerations, sampled at any time by linear interpolation (clamped at both ends).
+//!
+//! Derivatives come from the caller (a filtered series) or, by default, from central differences
+//! on the (possibly non-uniform) time grid; the body dimensions q22..q25 of the first posture are
+//! the robot's, for the whole series.
+
+use bip_model::{DIMS_START, NQ, Q};
+
+use crate::rnea::NV;
+
+/// A reference posture series is unusable.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ReferenceError {
+    #[error("no postures")]
+    Empty,
+    #[error("row {row}: q{index} is not a finite number")]
+    NotFinite { row: usize, index: usize },
+    #[error("row {row}: time {time} s does not increase (previous {previous} s)")]
+    TimeNotIncreasing {
+        row: usize,
+        time: f64,
+        previous: f64,
+    },
+    #[error("{what}: {got} values for {expected} postures")]
+    Length {
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
+}
+
+/// One sample of the reference: posture, velocity and acceleration of q1..q21.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefSample {
+    pub q: Q,
+    pub qd: [f64; NV],
+    pub qdd: [f64; NV],
+}
+
+/// Postures with their derivatives, strictly increasing in time.
+#[derive(Clone, Debug)]
+pub struct Reference {
+    time: Vec<f64>,
+    q: Vec<Q>,
+    qd: Vec<[f64; NV]>,
+    qdd: Vec<[f64; NV]>,
+}
+
+impl Reference {
+    /// A series differenced simply (central differences; one-sided at the ends).
+    /// Rows in errors are 0-based posture indices.
+    pub fn new(time: Vec<f64>, q: Vec<Q>) -> Result<Self, ReferenceError> {
+        check(&time, &q)?;
+        let n = time.len();
+        let mut r = Self {
+            qd: vec![[0.0; NV]; n],
+            qdd: vec![[0.0; NV]; n],
+            time,
+            q,
+        };
+        for i in 0..n {
+            r.differentiate(i);
+        }
+        Ok(r)
+    }
+
+    /// A series whose velocities and accelerations were computed elsewhere (e.g. filtered).
+    pub fn with_derivatives(
+        time: Vec<f64>,
+        q: Vec<Q>,
+        qd: Vec<[f64; NV]>,
+        qdd: Vec<[f64; NV]>,
+    ) -> Result<Self, ReferenceError> {
+        check(&time, &q)?;
+        for (what, got) in [("velocities", qd.len()), ("accelerations", qdd.len())] {
+            if got != q.len() {
+                return Err(ReferenceError::Length {
+                    what,
+                    got,
+                    expected: q.len(),
+                });
+            }
+        }
+        for (row, (v, a)) in qd.iter().zip(&qdd).enumerate() {
+            if let Some(i) = v.iter().chain(a).position(|x| !x.is_finite()) {
+                return Err(ReferenceError::NotFinite {
+                    row,
+                    index: i % NV + 1,
+                });
+            }
+        }
+        Ok(Self { time, q, qd, qdd })
+    }
+
+    /// Appends a posture (live feeding): checked like [`Reference::new`]; the derivatives of the
+    /// last three postures are updated. The dimensions stay those of the first posture.
+    pub fn push(&mut self, time: f64, q: Q) -> Result<(), ReferenceError> {
+        let row = self.time.len();
+        check_row(row, time, &q, self.time.last().copied())?;
+        let mut q = q;
+        q[DIMS_START..].copy_from_slice(&self.q[0][DIMS_START..]);
+        self.time.push(time);
+        self.q.push(q);
+        self.qd.push([0.0; NV]);
+        self.qdd.push([0.0; NV]);
+        for i in row.saturating_sub(2)..=row {
+            self.differentiate(i);
+        }
+        Ok(())
+    }
+
+    /// Number of postures.
+    pub fn len(&self) -> usize {
+        self.time.len()
+    }
+
+    /// Never true (a reference has at least one posture); for clippy's `len` convention.
+    pub fn is_empty(&self) -> bool {
+        self.time.is_empty()
+    }
+
+    /// Time of each posture [s].
+    pub fn times(&self) -> &[f64] {
+        &self.time
+    }
+
+    /// The postures.
+    pub fn postures(&self) -> &[Q] {
+        &self.q
+    }
+
+    /// First and last times [s].
+    pub fn span(&self) -> (f64, f64) {
+        (self.time[0], self.time[self.time.len() - 1])
+    }
+
+    /// The body dimensions q22..q25 of the series.
+    pub fn dims(&self) -> [f64; 4] {
+        let mut d = [0.0; 4];
+        d.copy_from_slice(&self.q[0][DIMS_START..]);
+        d
+    }
+
+    /// The reference at time `t` (linear interpolation, held before the first and after the
+    /// last posture with zero velocity and acceleration outside). No allocation.
+    pub fn sample(&self, t: f64) -> RefSample {
+        let n = self.time.len();
+        let (t0, t1) = self.span();
+        let at = |i: usize, moving: bool| RefSample {
+            q: self.q[i],
+            qd: if moving { self.qd[i] } else { [0.0; NV] },
+            qdd: if moving { self.qdd[i] } else { [0.0; NV] },
+        };
+        if n == 1 || t <= t0 {
+            return at(0, n > 1 && t == t0);
+        }
+        if t >= t1 {
+            return at(n - 1, t == t1);
+        }
+        let k = self.time.partition_point(|&x| x <= t) - 1;
+        let w = (t - self.time[k]) / (self.time[k + 1] - self.time[k]);
+        let mut s = at(k, true);
+        for i in 0..NQ {
+            s.q[i] += w * (self.q[k + 1][i] - self.q[k][i]);
+        }
+        for i in 0..NV {
+            s.qd[i] += w * (self.qd[k + 1][i] - self.qd[k][i]);
+            s.qdd[i] += w * (self.qdd[k + 1][i] - self.qdd[k][i]);
+        }
+        s
+    }
+
+    /// Central differences at posture `i` (one-sided at the ends, zero for a single posture).
+    fn differentiate(&mut self, i: usize) {
+        let n = self.time.len();
+        if n < 2 {
+            return;
+        }
+        let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+        let slope = |k: usize, l: usize, j: usize| {
+            (self.q[l][j] - self.q[k][j]) / (self.time[l] - self.time[k])
+        };
+        for j in 0..NV {
+            self.qd[i][j] = slope(a, b, j);
+            self.qdd[i][j] = if a < i && i < b {
+                2.0 * (slope(i, b, j) - slope(a, i, j)) / (self.time[b] - self.time[a])
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+fn check(time: &[f64], q: &[Q]) -> Result<(), ReferenceError> {
+    if time.is_empty() {
+        return Err(ReferenceError::Empty);
+    }
+    if time.len() != q.len() {
+        return Err(ReferenceError::Length {
+            what: "times",
+            got: time.len(),
+            expected: q.len(),
+        });
+    }
+    for (row, (t, qi)) in time.iter().zip(q).enumerate() {
+        check_row(row, *t, qi, row.checked_sub(1).map(|p| time[p]))?;
+    }
+    Ok(())
+}
+
+fn check_row(row: usize, time: f64, q: &Q, previous: Option<f64>) -> Result<(), ReferenceError> {
+    if !time.is_finite() {
+        return Err(ReferenceError::NotFinite { row, index: 0 });
+    }
+    if let Some(i) = q.iter().position(|x| !x.is_finite()) {
+        return Err(ReferenceError::NotFinite { row, index: i + 1 });
+    }
+    match previous {
+        Some(p) if time <= p => Err(ReferenceError::TimeNotIncreasing {
+            row,
+            time,
+            previous: p,
+        }),
+        _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bip_model::standing;
+
+    fn parabola(n: usize) -> Reference {
+        let time: Vec<f64> = (0..n).map(|i| i as f64 * 0.01).collect();
+        let q = time
+            .iter()
+            .map(|&t| {
+                let mut q = standing();
+                q[2] = 0.5 * 3.0 * t * t; // knee: acceleration 3 rad/s²
+                q
+            })
+            .collect();
+        Reference::new(time, q).unwrap()
+    }
+
+    #[test]
+    fn differences_and_interpolation() {
+        let r = parabola(11);
+        let s = r.sample(0.055);
+        assert!((s.q[2] - 0.5 * 3.0 * 0.055f64.powi(2)).abs() < 1e-4);
+        assert!((s.qd[2] - 3.0 * 0.055).abs() < 1e-9);
+        assert!((s.qdd[2] - 3.0).abs() < 1e-9);
+        assert_eq!(r.sample(5.0).qd, [0.0; NV]);
+    }
+
+    #[test]
+    fn push_matches_a_whole_series() {
+        let whole = parabola(8);
+        let mut live = parabola(1);
+        for i in 1..8 {
+            live.push(whole.times()[i], whole.postures()[i]).unwrap();
+        }
+        for t in [0.0, 0.013, 0.04, 0.069] {
+            assert_eq!(live.sample(t), whole.sample(t));
+        }
+    }
+
+    #[test]
+    fn bad_rows_are_named() {
+        let mut q = vec![standing(); 3];
+        q[2][4] = f64::NAN;
+        assert_eq!(
+            Reference::new(vec![0.0, 0.1, 0.2], q).unwrap_err(),
+            ReferenceError::NotFinite { row: 2, index: 5 }
+        );
+        let err = Reference::new(vec![0.0, 0.1, 0.05], vec![standing(); 3]).unwrap_err();
+        assert!(matches!(
+            err,
+            ReferenceError::TimeNotIncreasing { row: 2, .. }
+        ));
+        assert_eq!(
+            Reference::new(vec![], vec![]).unwrap_err(),
+            ReferenceError::Empty
+        );
+    }
+}
