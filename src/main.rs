@@ -45,6 +45,10 @@ enum Command {
     Inspect(cli::files::InspectArgs),
     /// Convert between C3D, TRC and CSV (by extension).
     Convert(cli::files::ConvertArgs),
+    /// A C3D's force plates as CSV: ground reaction force, centre of pressure, free moment.
+    Forces(cli::forces::ForcesArgs),
+    /// A recording's gait events (foot strike, foot off, ...) as CSV or a table.
+    Events(cli::forces::EventsArgs),
 }
 
 fn main() -> ExitCode {
@@ -62,6 +66,8 @@ fn main() -> ExitCode {
         Some(Command::Recover(a)) => cli::files::recover(a),
         Some(Command::Inspect(a)) => cli::files::inspect(a),
         Some(Command::Convert(a)) => cli::files::convert(a),
+        Some(Command::Forces(a)) => cli::forces::forces(a),
+        Some(Command::Events(a)) => cli::forces::events(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,6 +1,6 @@
 //! `bipmirror recover`, `inspect` and `convert`: the recorder's journal to C3D, a description of
 //! a recording (header, rate, units and axes conversion, labels with missing counts, analog,
-//! events), and conversion between C3D, TRC and CSV by extension.
+//! force plates, events), and conversion between C3D, TRC and CSV by extension.
 
 use super::CliResult;
 use bip_capture::files::{self, Axis, LengthUnit, ReadOptions, WriteOptions};
@@ -139,11 +139,12 @@ struct InspectReport<'a> {
     missing_total: usize,
     analog: Option<AnalogReport<'a>>,
     events: &'a [files::Event],
+    force_plates: super::forces::PlatesReport,
     warnings: &'a [String],
 }
 
 pub fn inspect(a: InspectArgs) -> CliResult {
-    let rec = files::read(&a.file, &a.read.options())?;
+    let (rec, plates) = files::read_with_plates(&a.file, &a.read.options())?;
     let missing = rec.missing_per_label();
     let src = &rec.source;
     let report = InspectReport {
@@ -180,6 +181,7 @@ pub fn inspect(a: InspectArgs) -> CliResult {
             labels: &an.labels,
         }),
         events: &rec.events,
+        force_plates: super::forces::PlatesReport::new(&plates, &rec),
         warnings: &src.warnings,
     };
     if a.json {
@@ -238,6 +240,10 @@ pub fn inspect(a: InspectArgs) -> CliResult {
                 format!(" ({})", e.description)
             }
         );
+    }
+    println!("force plates ({}):", plates.plates.len());
+    for line in report.force_plates.lines() {
+        println!("  {line}");
     }
     for w in report.warnings {
         println!("warning: {w}");
