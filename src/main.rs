@@ -35,6 +35,8 @@ enum Command {
     Study(cli::study::StudyArgs),
     /// Model tools (URDF export).
     Model(cli::model::ModelArgs),
+    /// Dynamics of a motion on BIP: inverse dynamics with contact forces and the pelvis residual.
+    Dynamics(cli::dynamics::DynamicsArgs),
     /// A virtual NDI tracker on a pseudo-terminal or serial port.
     Emulate(cli::serial::EmulateArgs),
     /// Record a live device to C3D (through a crash-safe journal).
@@ -61,6 +63,7 @@ fn main() -> ExitCode {
         Some(Command::Solve(a)) => cli::solve::run(a),
         Some(Command::Study(a)) => cli::study::run(a),
         Some(Command::Model(a)) => cli::model::run(a),
+        Some(Command::Dynamics(a)) => cli::dynamics::run(a),
         Some(Command::Emulate(a)) => cli::serial::emulate(a),
         Some(Command::Record(a)) => cli::serial::record(a),
         Some(Command::Recover(a)) => cli::files::recover(a),

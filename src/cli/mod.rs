@@ -1,6 +1,7 @@
 //! One module per subcommand: its arguments (clap) and a `run`-style entry point that returns a
 //! [`CliError`]. The algorithms live in the `plugins/` crates; these modules only wire them.
 
+pub mod dynamics;
 pub mod files;
 pub mod forces;
 pub mod gui;

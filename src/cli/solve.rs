@@ -2,6 +2,7 @@
 //! synthetic walking subject, written as CSV (`time,q1,…,q25`, SI units) and/or an OpenSim
 //! `.mot` (named coordinates, degrees for angles), with a summary or `--json` statistics.
 
+use std::ffi::OsString;
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -15,7 +16,7 @@ use bip_posture::angles::{difference, is_rotation};
 use bip_posture::{DimensionMode, Posture, Solver, SolverConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::CliResult;
+use super::{CliError, CliResult};
 
 #[derive(clap::Args)]
 pub struct SolveArgs {
@@ -108,9 +109,55 @@ struct Input {
 
 pub fn run(a: SolveArgs) -> CliResult {
     let model = Model::bip2000();
-    let set = marker_set(&a.markers, &model)?;
-    let input = load_input(&a, &model, &set)?;
-    let cfg = solver_config(&a, input.frames.len())?;
+    let (solver, input, postures) = solve_all(&a, &model)?;
+
+    let outputs = output_paths(&a.output);
+    for path in &outputs {
+        let text = if path.extension().is_some_and(|e| e == "mot") {
+            mot_text(&model, &input.frames, &postures)
+        } else {
+            csv_text(&input.frames, &postures)
+        };
+        std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    let stats = statistics(&solver, &input, &postures, outputs);
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&stats)?)?;
+    } else {
+        print_summary(&mut out, &stats)?;
+    }
+    Ok(())
+}
+
+/// The postures of a recording solved with `solve`'s default settings (as `time`, q rows), for
+/// the commands that take "a posture CSV or any recording".
+pub fn solve_recording(path: &Path) -> Result<(Vec<f64>, Vec<Q>), CliError> {
+    #[derive(clap::Parser)]
+    struct Defaults {
+        #[command(flatten)]
+        args: SolveArgs,
+    }
+    let argv = [
+        OsString::from("solve"),
+        path.into(),
+        "-o".into(),
+        "unused.csv".into(),
+        "--json".into(),
+    ];
+    let a = <Defaults as clap::Parser>::try_parse_from(argv)?.args;
+    let (_, input, postures) = solve_all(&a, &Model::bip2000())?;
+    Ok((
+        input.frames.iter().map(|f| f.time).collect(),
+        postures.iter().map(|p| p.q).collect(),
+    ))
+}
+
+/// Loads the input of `a` and solves every frame (after the calibration, if any).
+fn solve_all(a: &SolveArgs, model: &Arc<Model>) -> Result<(Solver, Input, Vec<Posture>), CliError> {
+    let set = marker_set(&a.markers, model)?;
+    let input = load_input(a, model, &set)?;
+    let cfg = solver_config(a, input.frames.len())?;
     let mut solver = Solver::try_new(model.clone(), set, cfg)?;
     solver.check_labels(&input.labels)?;
     // Offline, the calibration can come first: fit the dimensions (and offsets) on the first
@@ -145,23 +192,7 @@ pub fn run(a: SolveArgs) -> CliResult {
     }
     bar.finish_and_clear();
 
-    let outputs = output_paths(&a.output);
-    for path in &outputs {
-        let text = if path.extension().is_some_and(|e| e == "mot") {
-            mot_text(&model, &input.frames, &postures)
-        } else {
-            csv_text(&input.frames, &postures)
-        };
-        std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    }
-    let stats = statistics(&solver, &input, &postures, outputs);
-    let mut out = std::io::stdout().lock();
-    if a.json {
-        writeln!(out, "{}", serde_json::to_string_pretty(&stats)?)?;
-    } else {
-        print_summary(&mut out, &stats)?;
-    }
-    Ok(())
+    Ok((solver, input, postures))
 }
 
 fn marker_set(name: &str, model: &Model) -> Result<MarkerSet, Box<dyn std::error::Error>> {

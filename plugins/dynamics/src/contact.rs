@@ -25,7 +25,7 @@
 //! pressure that the contacts would need (it may lie outside the feet: then a residual is needed).
 //! Centres of pressure and the ZMP are `None` under [`MIN_NORMAL_N`] of normal force.
 
-use bip_model::{BodyPoint, Model, Q};
+use bip_model::{BodyPoint, Data, Model, Q};
 use nalgebra::Vector3;
 
 use crate::nnls::{Nnls, NnlsInfo};
@@ -60,12 +60,15 @@ pub struct ContactConfig {
 }
 
 impl Default for ContactConfig {
-    /// μ 0.8; a corner within 2 cm of the ground moving under 0.5 m/s touches; ground at y = 0.
+    /// μ 0.8; a corner within 3 cm of the ground moving under 1 m/s touches; ground at y = 0.
+    /// (On the synthetic walk solved back, the stance foot rolls and skates at up to 0.5 m/s and
+    /// its toes stay up to 4 cm high in mid-stance; with 0.5 m/s, 787 of 2 400 frames had no
+    /// contact at all, with 3 cm and 1 m/s none; a swing foot near the ground moves at 3–5 m/s.)
     fn default() -> Self {
         Self {
             mu: 0.8,
-            height_m: 0.02,
-            speed_m_s: 0.5,
+            height_m: 0.03,
+            speed_m_s: 1.0,
             ground_y: 0.0,
         }
     }
@@ -124,6 +127,7 @@ pub struct ContactSolver {
     columns: [[f64; 6]; N_EDGES],
     h: [[f64; N_EDGES]; N_EDGES],
     g: [f64; N_EDGES],
+    allowed: [bool; N_EDGES],
     beta: [f64; N_EDGES],
 }
 
@@ -168,6 +172,7 @@ impl ContactSolver {
             columns: [[0.0; 6]; N_EDGES],
             h: [[0.0; N_EDGES]; N_EDGES],
             g: [0.0; N_EDGES],
+            allowed: [false; N_EDGES],
             beta: [0.0; N_EDGES],
         })
     }
@@ -182,12 +187,25 @@ impl ContactSolver {
         &self.id
     }
 
-    /// World positions of the eight sole corners at `q` (right T01–T04, left T11–T14).
-    pub fn corner_positions(&mut self, model: &Model, q: &Q) -> [Vector3<f64>; 8] {
-        let mut data = self.id.data().clone();
-        model.forward_kinematics(&mut data, q);
+    /// The last frame's contact problem: minimise ½ βᵀHβ − gᵀβ over β ≥ 0 on the allowed edges
+    /// (edge `4k + e` is edge `e` of corner `k`), and its solution; for benchmarks and oracles.
+    pub fn last_problem(
+        &self,
+    ) -> (
+        &[[f64; N_EDGES]; N_EDGES],
+        &[f64; N_EDGES],
+        &[bool; N_EDGES],
+        &[f64; N_EDGES],
+    ) {
+        (&self.h, &self.g, &self.allowed, &self.beta)
+    }
+
+    /// World positions of the eight sole corners at `q` (right T01–T04, left T11–T14), with
+    /// `data` as the kinematics workspace.
+    pub fn corner_positions(&self, model: &Model, data: &mut Data, q: &Q) -> [Vector3<f64>; 8] {
+        model.forward_kinematics(data, q);
         self.corners
-            .map(|c| model.point_position(&data, q, &c).coords)
+            .map(|c| model.point_position(data, q, &c).coords)
     }
 
     /// The dynamics of one frame (module doc).
@@ -208,7 +226,7 @@ impl ContactSolver {
         // Touching corners and the wrench of each of their pyramid edges.
         let mut touching = [false; 8];
         let mut points = [Vector3::zeros(); 8];
-        let mut allowed = [false; N_EDGES];
+        let allowed = &mut self.allowed;
         for (k, c) in self.corners.iter().enumerate() {
             let p = model.point_position(self.id.data(), q, c).coords;
             let v = self.id.point_velocity(c.frame, &p);
@@ -242,7 +260,7 @@ impl ContactSolver {
         for a in (0..N_EDGES).filter(|&a| allowed[a]) {
             self.h[a][a] += eps;
         }
-        out.solver = self.nnls.solve(&self.h, &self.g, &allowed, &mut self.beta);
+        out.solver = self.nnls.solve(&self.h, &self.g, allowed, &mut self.beta);
 
         // Corner forces: per foot, into the torques, out of the residual.
         let mut supplied = [0.0; 6];

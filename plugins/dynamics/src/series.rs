@@ -122,26 +122,56 @@ impl PostureSeries {
                     })
             };
             let t = number(time_col)?;
-            if let Some(&previous) = series.time.last()
-                && t <= previous
-            {
-                return Err(SeriesError::TimeNotIncreasing {
-                    row,
-                    time: t,
-                    previous,
-                });
-            }
             let mut q = [0.0; NQ];
             for (v, &c) in q.iter_mut().zip(&q_cols) {
                 *v = number(c)?;
             }
-            series.time.push(t);
-            series.q.push(q);
+            series.push(row, t, q)?;
         }
         if series.time.is_empty() {
             return Err(SeriesError::NoRows);
         }
         Ok(series)
+    }
+
+    /// A series from its rows (the `k`-th is row `k + 1`), checked as [`PostureSeries::parse_csv`]
+    /// checks a file: finite values, increasing times, at least one row.
+    pub fn from_rows(rows: impl IntoIterator<Item = (f64, Q)>) -> Result<Self, SeriesError> {
+        let mut series = PostureSeries::default();
+        for (k, (t, q)) in rows.into_iter().enumerate() {
+            series.push(k + 1, t, q)?;
+        }
+        if series.time.is_empty() {
+            return Err(SeriesError::NoRows);
+        }
+        Ok(series)
+    }
+
+    /// Appends row `row` after checking that its values are finite and its time increases.
+    fn push(&mut self, row: usize, t: f64, q: Q) -> Result<(), SeriesError> {
+        let bad = |column: String, v: f64| SeriesError::BadNumber {
+            row,
+            column,
+            text: v.to_string(),
+        };
+        if !t.is_finite() {
+            return Err(bad("time".into(), t));
+        }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(bad(format!("q{}", i + 1), q[i]));
+        }
+        if let Some(&previous) = self.time.last()
+            && t <= previous
+        {
+            return Err(SeriesError::TimeNotIncreasing {
+                row,
+                time: t,
+                previous,
+            });
+        }
+        self.time.push(t);
+        self.q.push(q);
+        Ok(())
     }
 
     /// Number of rows.
@@ -435,7 +465,12 @@ mod tests {
             let t = m.time[r];
             assert!((m.q[r][2] - walk(t)[2]).abs() < 1e-4);
             assert!((m.qd[r][2] - 0.8 * (2.0 * t).cos()).abs() < 1e-3);
-            assert!((m.qdd[r][2] + 1.6 * (2.0 * t).sin()).abs() < 1e-2, "t = {t}: {} vs {}", m.qdd[r][2], -1.6 * (2.0 * t).sin());
+            assert!(
+                (m.qdd[r][2] + 1.6 * (2.0 * t).sin()).abs() < 1e-2,
+                "t = {t}: {} vs {}",
+                m.qdd[r][2],
+                -1.6 * (2.0 * t).sin()
+            );
         }
     }
 

@@ -1,0 +1,145 @@
+//! Inverse dynamics figures (docs/performance.md, "Dynamics: inverse"): RNEA, the mass matrix,
+//! forward dynamics, one frame of `dynamics inverse` (RNEA + contacts + residual), and the
+//! contact problem by our NNLS against clarabel (the workspace's interior-point QP solver).
+//!
+//! `cargo bench -p bip_dynamics --no-default-features --bench dynamics`
+
+use std::hint::black_box;
+
+use bip_dynamics::InverseDynamics;
+use bip_dynamics::contact::{ContactConfig, ContactSolver, FrameDynamics, N_EDGES};
+use bip_dynamics::nnls::Nnls;
+use bip_dynamics::rnea::NV;
+use bip_model::{Model, Q, standing};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT};
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::SMatrix;
+
+/// A walking-like state: knees and hips bent, the pelvis moving forward, accelerating.
+fn state() -> (Q, [f64; NV], [f64; NV]) {
+    let mut q = standing();
+    let mut qd = [0.0; NV];
+    let mut qdd = [0.0; NV];
+    for i in 0..15 {
+        q[i] = 0.1 * ((i + 1) as f64).sin();
+        qd[i] = 0.8 * ((2 * i + 1) as f64).cos();
+        qdd[i] = 4.0 * ((3 * i + 2) as f64).sin();
+    }
+    qd[15] = 1.2;
+    qdd[16] = 0.5;
+    (q, qd, qdd)
+}
+
+/// Standing with both soles flat (all eight corners touch), the pelvis and trunk accelerating.
+fn double_support() -> (Q, [f64; NV], [f64; NV]) {
+    let mut qdd = [0.0; NV];
+    qdd[15] = 1.0;
+    qdd[14] = 3.0;
+    qdd[12] = -2.0;
+    (standing(), [0.0; NV], qdd)
+}
+
+fn bench(c: &mut Criterion) {
+    let model = Model::bip2000();
+    let mut id = InverseDynamics::new(&model);
+    let (q, qd, qdd) = state();
+    let mut tau = [0.0; NV];
+    c.bench_function("rnea (21 DOF)", |b| {
+        b.iter(|| {
+            id.rnea(
+                &model,
+                black_box(&q),
+                black_box(&qd),
+                black_box(&qdd),
+                &mut tau,
+            )
+        })
+    });
+    let mut m = SMatrix::<f64, NV, NV>::zeros();
+    c.bench_function("mass matrix (CRBA)", |b| {
+        b.iter(|| id.mass_matrix(&model, black_box(&q), &mut m))
+    });
+    let mut acc = [0.0; NV];
+    c.bench_function("forward dynamics (RNEA + CRBA + Cholesky)", |b| {
+        b.iter(|| {
+            id.forward_dynamics(
+                &model,
+                black_box(&q),
+                black_box(&qd),
+                black_box(&tau),
+                &mut acc,
+            )
+        })
+    });
+
+    let mut solver = ContactSolver::new(&model, ContactConfig::default()).expect("BIP2000 corners");
+    let mut out = FrameDynamics::default();
+    let (q2, qd2, qdd2) = double_support();
+    c.bench_function(
+        "inverse frame, double support (RNEA + contact NNLS + residual)",
+        |b| {
+            b.iter(|| {
+                solver.solve(
+                    &model,
+                    black_box(&q2),
+                    black_box(&qd2),
+                    black_box(&qdd2),
+                    &mut out,
+                )
+            })
+        },
+    );
+
+    // The same contact problem (32 edges, all touching) by NNLS and by clarabel.
+    solver.solve(&model, &q2, &qd2, &qdd2, &mut out);
+    let (h, g, allowed, _) = solver.last_problem();
+    let (h, g, allowed) = (*h, *g, *allowed);
+    let mut nnls = Nnls::<N_EDGES>::new();
+    let mut beta = [0.0; N_EDGES];
+    c.bench_function("contact problem: NNLS (ours)", |b| {
+        b.iter(|| nnls.solve(black_box(&h), black_box(&g), &allowed, &mut beta))
+    });
+    let idx: Vec<usize> = (0..N_EDGES).filter(|&i| allowed[i]).collect();
+    c.bench_function("contact problem: clarabel (setup + solve)", |b| {
+        b.iter(|| {
+            let n = idx.len();
+            let p: Vec<Vec<f64>> = (0..n)
+                .map(|r| {
+                    (0..n)
+                        .map(|k| if k >= r { h[idx[r]][idx[k]] } else { 0.0 })
+                        .collect()
+                })
+                .collect();
+            let p = CscMatrix::from(&p);
+            let lin: Vec<f64> = idx.iter().map(|&i| -g[i]).collect();
+            let a = CscMatrix::from(
+                &(0..n)
+                    .map(|r| {
+                        (0..n)
+                            .map(|k| if r == k { -1.0 } else { 0.0 })
+                            .collect::<Vec<_>>()
+                    })
+                    .collect::<Vec<_>>(),
+            );
+            let settings = DefaultSettingsBuilder::default()
+                .verbose(false)
+                .build()
+                .expect("settings");
+            let mut s = DefaultSolver::new(
+                &p,
+                &lin,
+                &a,
+                &vec![0.0; n],
+                &[NonnegativeConeT(n)],
+                settings,
+            )
+            .expect("a valid QP");
+            s.solve();
+            black_box(s.solution.x[0])
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
