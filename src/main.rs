@@ -31,6 +31,8 @@ enum Command {
     Run(cli::headless::RunArgs),
     /// Solve the posture of every frame of a recording.
     Solve(cli::solve::SolveArgs),
+    /// Calibrate a subject (body dimensions, marker offsets, marker noise) on a static trial.
+    Calibrate(cli::calibrate::CalibrateArgs),
     /// Reproduce the numerical study of the 2002 report on the synthetic subject.
     Study(cli::study::StudyArgs),
     /// Model tools (URDF export).
@@ -61,6 +63,7 @@ fn main() -> ExitCode {
         Some(Command::View(a)) => cli::gui::view(a),
         Some(Command::Run(a)) => cli::headless::run(a),
         Some(Command::Solve(a)) => cli::solve::run(a),
+        Some(Command::Calibrate(a)) => cli::calibrate::run(a),
         Some(Command::Study(a)) => cli::study::run(a),
         Some(Command::Model(a)) => cli::model::run(a),
         Some(Command::Dynamics(a)) => cli::dynamics::run(a),

@@ -2,6 +2,7 @@
 //! [`CliError`]. The algorithms live in the `plugins/` crates; these modules only wire them.
 
 pub mod dynamics;
+pub mod calibrate;
 pub mod files;
 pub mod forces;
 pub mod gui;

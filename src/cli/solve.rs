@@ -1,8 +1,11 @@
 //! `bipmirror solve`: the posture of every frame of a recording (C3D, TRC, CSV) or of the
 //! synthetic walking subject, written as CSV (`time,q1,…,q25`, SI units) and/or an OpenSim
-//! `.mot` (named coordinates, degrees for angles), with a summary or `--json` statistics.
+//! `.mot` (named coordinates, degrees for angles, then the clinical angles), with a summary or
+//! `--json` statistics (per-marker residuals and outliers included). The marker set is
+//! detected from the labels unless named; a subject file (`calibrate`) gives the dimensions and
+//! offsets, else they are calibrated on a window chosen over the recording.
 
-use std::ffi::OsString;
+use std::ffi::OsStr;
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -11,12 +14,15 @@ use std::sync::Arc;
 use bip_capture::MarkerFrame;
 use bip_capture::files::{self, Axis, LengthUnit, ReadOptions};
 use bip_capture::synthetic::{Subject, SubjectConfig};
-use bip_model::{DIMS_START, LimitSet, MarkerSet, Model, NQ, Q};
-use bip_posture::angles::{difference, is_rotation};
-use bip_posture::{DimensionMode, Posture, Solver, SolverConfig};
+use bip_model::{DIMS_START, LimitSet, MarkerSet, Model, NQ, Q, is_angle};
+use bip_posture::angles::difference;
+use bip_posture::clinical::mot_text;
+use bip_posture::{DimensionMode, Posture, Solver, SolverConfig, calibrate_frames};
+
+use super::calibrate::choose_set;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{CliError, CliResult};
+use super::CliResult;
 
 #[derive(clap::Args)]
 pub struct SolveArgs {
@@ -31,16 +37,22 @@ pub struct SolveArgs {
     /// Marker noise of the synthetic subject [mm].
     #[arg(long, default_value_t = 0.0, requires = "synthetic")]
     pub noise_mm: f64,
-    /// Marker set: report13, all19 or a marker-set file (RON).
-    #[arg(long, default_value = "report13")]
-    pub markers: String,
+    /// Marker set: plug-in-gait, opensim-gait2354, joint-centres, report13, all19 or a
+    /// marker-set file (RON); detected from the labels when omitted (report13 for --synthetic).
+    #[arg(long)]
+    pub markers: Option<String>,
+    /// Subject file from `bipmirror calibrate` (dimensions and marker offsets; its marker set
+    /// unless --markers names one).
+    #[arg(long, value_name = "SUBJECT.ron")]
+    pub subject: Option<PathBuf>,
     /// Body dimensions: estimated on every frame, or calibrated once on the first frames.
     #[arg(long, value_enum, default_value_t = DimsArg::Calibrated)]
     pub dims: DimsArg,
     /// Frames of the calibration window (with --dims calibrated).
     #[arg(long, default_value_t = 300)]
     pub window: usize,
-    /// Also calibrate the local offsets of user markers (with --dims calibrated).
+    /// Also calibrate the local offsets of user markers (with --dims calibrated; the default
+    /// whenever the set has markers that are not model tags).
     #[arg(long)]
     pub calibrate_offsets: bool,
     /// Joint limits: human ranges or the robot's stops.
@@ -88,15 +100,32 @@ struct Stats {
     iterations_max: u32,
     residual_rms_m: f64,
     residual_max_m: f64,
+    /// Markers dropped as outliers, over all frames, and the frames restarted from standing.
+    outliers: usize,
+    restarted_frames: usize,
     converged_frames: usize,
     flagged_frames: usize,
     rank_deficient_frames: usize,
     held_frames: usize,
     dims_m: [f64; 4],
     calibration_rms_m: Option<f64>,
+    /// Why the calibration should not be trusted (empty: trusted or no calibration).
+    calibration_warnings: Vec<String>,
+    /// Per marker of the set: frames used, residual RMS and max, frames dropped as outlier.
+    markers: Vec<MarkerStats>,
     /// Synthetic input only: RMS error of the joint and pelvis angles against the truth.
     truth_angle_rms_deg: Option<f64>,
     outputs: Vec<PathBuf>,
+}
+
+/// Residuals of one marker over the recording.
+#[derive(serde::Serialize)]
+struct MarkerStats {
+    label: String,
+    frames_used: usize,
+    residual_rms_m: f64,
+    residual_max_m: f64,
+    outlier_frames: usize,
 }
 
 /// Frames to solve, with the ground truth when synthetic.
@@ -109,18 +138,24 @@ struct Input {
 
 pub fn run(a: SolveArgs) -> CliResult {
     let model = Model::bip2000();
-    let (solver, input, postures) = solve_all(&a, &model)?;
+    let (input, solver, postures, markers) = solve_all(&a, &model)?;
 
     let outputs = output_paths(&a.output);
     for path in &outputs {
         let text = if path.extension().is_some_and(|e| e == "mot") {
-            mot_text(&model, &input.frames, &postures)
+            let rows: Vec<(f64, Q)> = input
+                .frames
+                .iter()
+                .zip(&postures)
+                .map(|(f, p)| (f.time, p.q))
+                .collect();
+            mot_text(&model, "bipmirror_posture", &rows)
         } else {
             csv_text(&input.frames, &postures)
         };
         std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
-    let stats = statistics(&solver, &input, &postures, outputs);
+    let stats = statistics(&solver, &input, &postures, markers, outputs);
     let mut out = std::io::stdout().lock();
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&stats)?)?;
@@ -130,46 +165,57 @@ pub fn run(a: SolveArgs) -> CliResult {
     Ok(())
 }
 
-/// The postures of a recording solved with `solve`'s default settings (as `time`, q rows), for
-/// the commands that take "a posture CSV or any recording".
-pub fn solve_recording(path: &Path) -> Result<(Vec<f64>, Vec<Q>), CliError> {
-    #[derive(clap::Parser)]
-    struct Defaults {
-        #[command(flatten)]
-        args: SolveArgs,
-    }
-    let argv = [
-        OsString::from("solve"),
-        path.into(),
-        "-o".into(),
-        "unused.csv".into(),
-        "--json".into(),
-    ];
-    let a = <Defaults as clap::Parser>::try_parse_from(argv)?.args;
-    let (_, input, postures) = solve_all(&a, &Model::bip2000())?;
-    Ok((
-        input.frames.iter().map(|f| f.time).collect(),
-        postures.iter().map(|p| p.q).collect(),
-    ))
-}
-
-/// Loads the input of `a` and solves every frame (after the calibration, if any).
-fn solve_all(a: &SolveArgs, model: &Arc<Model>) -> Result<(Solver, Input, Vec<Posture>), CliError> {
-    let set = marker_set(&a.markers, model)?;
-    let input = load_input(a, model, &set)?;
-    let cfg = solver_config(a, input.frames.len())?;
-    let mut solver = Solver::try_new(model.clone(), set, cfg)?;
-    solver.check_labels(&input.labels)?;
-    // Offline, the calibration can come first: fit the dimensions (and offsets) on the first
-    // frames, then solve every frame, those included, with them.
-    if matches!(cfg.dims, DimensionMode::Calibrated { .. }) {
-        for f in &input.frames {
-            solver.solve(f);
-            if solver.calibration().is_some() {
-                break;
-            }
+/// Solves every frame of the input of `a` (calibrating first when asked): the frames, the
+/// solver after the last frame, one posture per frame and each marker's residual statistics.
+fn solve_all(
+    a: &SolveArgs,
+    model: &Arc<Model>,
+) -> Result<(Input, Solver, Vec<Posture>, Vec<MarkerStats>), Box<dyn std::error::Error>> {
+    let subject = a
+        .subject
+        .as_deref()
+        .map(bip_posture::Subject::load)
+        .transpose()?;
+    let named = a
+        .markers
+        .clone()
+        .or_else(|| subject.as_ref().map(|s| s.marker_set.clone()));
+    let probe = match &named {
+        Some(n) => marker_set(n, model)?,
+        None => MarkerSet::report13(model),
+    };
+    let input = load_input(a, model, &probe)?;
+    let mut set = match &named {
+        None if a.synthetic.is_none() => choose_set(None, &input.labels, model)?.0,
+        _ => probe,
+    };
+    if let Some(s) = &subject {
+        let (applied, unknown) = s.apply(&set);
+        if !unknown.is_empty() && !a.json {
+            eprintln!(
+                "note: subject markers not in set {}: {}",
+                set.name(),
+                unknown.join(" ")
+            );
         }
-        solver.reset();
+        set = applied;
+    }
+    let cfg = solver_config(a, input.frames.len())?;
+    let mut solver = Solver::try_new(model.clone(), set.clone(), cfg)?;
+    solver.check_labels(&input.labels)?;
+    if let Some(s) = &subject {
+        solver.fix_dims(s.dims);
+    } else if let DimensionMode::Calibrated { window_frames } = cfg.dims {
+        // Offline, the calibration comes first, on a window chosen over the whole recording;
+        // then every frame is solved with it.
+        // Skin markers sit beside the joints: their offsets are calibrated too.
+        let cfg = SolverConfig {
+            calibrate_offsets: cfg.calibrate_offsets
+                || !bip_posture::calibration::user_markers(model, set.points()).is_empty(),
+            ..cfg
+        };
+        let c = calibrate_frames(model, &set, &cfg, &input.frames, window_frames)?;
+        solver.apply_calibration(c);
     }
 
     let bar = if a.json {
@@ -184,15 +230,58 @@ fn solve_all(a: &SolveArgs, model: &Arc<Model>) -> Result<(Solver, Input, Vec<Po
         .progress_chars("=> "),
     );
     let mut postures = Vec::with_capacity(input.frames.len());
+    let mut sums = vec![(0usize, 0.0f64, 0.0f64, 0usize); set.len()];
     for (k, f) in input.frames.iter().enumerate() {
         postures.push(solver.solve(f));
+        for (i, (r, dropped)) in solver
+            .marker_residuals()
+            .iter()
+            .zip(solver.dropped_outliers())
+            .enumerate()
+        {
+            if !r.is_nan() {
+                sums[i].0 += 1;
+                sums[i].1 += r * r;
+                sums[i].2 = sums[i].2.max(*r);
+            }
+            sums[i].3 += usize::from(*dropped);
+        }
         if k % 256 == 0 {
             bar.set_position(k as u64);
         }
     }
     bar.finish_and_clear();
+    let markers = sums
+        .iter()
+        .zip(set.labels().iter())
+        .map(|(&(n, sum2, max, outliers), label)| MarkerStats {
+            label: label.clone(),
+            frames_used: n,
+            residual_rms_m: (sum2 / n.max(1) as f64).sqrt(),
+            residual_max_m: max,
+            outlier_frames: outliers,
+        })
+        .collect();
+    Ok((input, solver, postures, markers))
+}
 
-    Ok((solver, input, postures))
+/// The postures of a recording solved with `solve`'s default settings (as `time`, q rows), for
+/// the commands that take "a posture CSV or any recording".
+pub fn solve_recording(path: &Path) -> Result<(Vec<f64>, Vec<Q>), Box<dyn std::error::Error>> {
+    use clap::{Args, FromArgMatches};
+    let matches = SolveArgs::augment_args(clap::Command::new("solve")).try_get_matches_from([
+        OsStr::new("solve"),
+        path.as_os_str(),
+        OsStr::new("-o"),
+        OsStr::new("unused.csv"),
+        OsStr::new("--json"),
+    ])?;
+    let a = SolveArgs::from_arg_matches(&matches)?;
+    let (input, _, postures, _) = solve_all(&a, &Model::bip2000())?;
+    Ok((
+        input.frames.iter().map(|f| f.time).collect(),
+        postures.iter().map(|p| p.q).collect(),
+    ))
 }
 
 fn marker_set(name: &str, model: &Model) -> Result<MarkerSet, Box<dyn std::error::Error>> {
@@ -313,38 +402,6 @@ fn csv_text(frames: &[MarkerFrame], postures: &[Posture]) -> String {
     s
 }
 
-/// Whether q index `i` is an angle (joints and pelvis rotations) rather than a length.
-fn is_angle(i: usize) -> bool {
-    i < 15 || is_rotation(i)
-}
-
-/// OpenSim motion file: named coordinates, angles in degrees, lengths in metres.
-fn mot_text(model: &Model, frames: &[MarkerFrame], postures: &[Posture]) -> String {
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        "bipmirror_posture\nversion=1\nnRows={}\nnColumns={}\ninDegrees=yes\n\n\
-         Units are S.I. units (second, meters, Newtons, ...)\n\
-         If the header above contains a line with 'inDegrees', this indicates whether rotational values are in degrees (yes) or radians (no).\n\n\
-         endheader\ntime",
-        postures.len(),
-        NQ + 1
-    );
-    for i in 0..NQ {
-        let _ = write!(s, "\t{}", model.q_name(i));
-    }
-    s.push('\n');
-    for (f, p) in frames.iter().zip(postures) {
-        let _ = write!(s, "{:.6}", f.time);
-        for (i, v) in p.q.iter().enumerate() {
-            let v = if is_angle(i) { v.to_degrees() } else { *v };
-            let _ = write!(s, "\t{v:.8}");
-        }
-        s.push('\n');
-    }
-    s
-}
-
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;
@@ -357,6 +414,7 @@ fn statistics(
     solver: &Solver,
     input: &Input,
     postures: &[Posture],
+    markers: Vec<MarkerStats>,
     outputs: Vec<PathBuf>,
 ) -> Stats {
     let mut times: Vec<f64> = postures.iter().map(|p| p.report.solve_time_us).collect();
@@ -411,6 +469,8 @@ fn statistics(
             .iter()
             .map(|p| p.report.residual_max_m)
             .fold(0.0, f64::max),
+        outliers: postures.iter().map(|p| p.report.outliers as usize).sum(),
+        restarted_frames: count(bip_posture::PostureFlags::RESTARTED),
         converged_frames: postures.iter().filter(|p| p.report.converged).count(),
         flagged_frames: postures
             .iter()
@@ -423,6 +483,11 @@ fn statistics(
             None => mean_dims(postures),
         },
         calibration_rms_m: solver.calibration().map(|c| c.rms_m),
+        calibration_warnings: solver
+            .calibration()
+            .map(|c| c.warnings.clone())
+            .unwrap_or_default(),
+        markers,
         truth_angle_rms_deg,
         outputs,
     }
@@ -463,8 +528,13 @@ fn print_summary(out: &mut impl std::io::Write, s: &Stats) -> std::io::Result<()
     )?;
     writeln!(
         out,
-        "  frames: {} converged, {} flagged ({} rank-deficient, {} held)",
-        s.converged_frames, s.flagged_frames, s.rank_deficient_frames, s.held_frames
+        "  frames: {} converged, {} flagged ({} rank-deficient, {} held, {} restarted); {} outliers dropped",
+        s.converged_frames,
+        s.flagged_frames,
+        s.rank_deficient_frames,
+        s.held_frames,
+        s.restarted_frames,
+        s.outliers
     )?;
     let d = s.dims_m;
     write!(
@@ -476,6 +546,21 @@ fn print_summary(out: &mut impl std::io::Write, s: &Stats) -> std::io::Result<()
         Some(rms) => writeln!(out, " (calibrated, RMS {:.3} mm)", rms * 1e3)?,
         None => writeln!(out, " (mean of the per-frame estimates)")?,
     }
+    for w in &s.calibration_warnings {
+        writeln!(out, "  WARNING (calibration): {w}")?;
+    }
+    let mut worst: Vec<&MarkerStats> = s.markers.iter().filter(|m| m.frames_used > 0).collect();
+    worst.sort_by(|a, b| b.residual_rms_m.total_cmp(&a.residual_rms_m));
+    let listed: Vec<String> = worst
+        .iter()
+        .take(5)
+        .map(|m| format!("{} {:.1}", m.label, m.residual_rms_m * 1e3))
+        .collect();
+    writeln!(
+        out,
+        "  largest marker residuals (RMS mm): {}",
+        listed.join(", ")
+    )?;
     if let Some(e) = s.truth_angle_rms_deg {
         writeln!(out, "  against the synthetic truth: angle RMS {e:.4} deg")?;
     }

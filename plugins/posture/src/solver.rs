@@ -257,6 +257,19 @@ impl Solver {
             })
     }
 
+    /// Applies a calibration (its offsets and dimensions, held fixed from now on), e.g. one run
+    /// by [`crate::calibrate_frames`] on a window chosen over a whole recording.
+    pub fn apply_calibration(&mut self, c: Calibration) {
+        for &(i, offset) in &c.offsets {
+            if i < self.points.len() {
+                self.points[i] = self.points[i].offset_by(offset);
+            }
+        }
+        self.fix_dims(c.dims);
+        self.calibration = Some(c);
+        self.announce_calibration = true;
+    }
+
     /// Holds the body dimensions at `dims` from now on (a calibrated subject): no calibration
     /// window is collected.
     pub fn fix_dims(&mut self, dims: [f64; 4]) {
@@ -752,12 +765,7 @@ impl Solver {
     pub fn finish_calibration(&mut self, done: CalibrationDone) -> bool {
         match done.result {
             Ok(c) => {
-                for &(i, offset) in &c.offsets {
-                    self.points[i] = self.points[i].offset_by(offset);
-                }
-                self.fix_dims(c.dims);
-                self.calibration = Some(c);
-                self.announce_calibration = true;
+                self.apply_calibration(c);
                 true
             }
             Err(_) => {
