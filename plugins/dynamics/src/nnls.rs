@@ -4,7 +4,8 @@
 //!
 //! This is Lawson and Hanson's active-set method (Solving Least Squares Problems, 1974, ch. 23):
 //! starting from x = 0, it frees the variable with the largest gradient component, solves the
-//! unconstrained problem on the free (positive) set by Cholesky, and when that solution leaves the
+//! unconstrained problem on the free (positive) set by Cholesky (freeing a variable appends one
+//! row to the factor), and when that solution leaves the
 //! orthant it steps back to the boundary and drops the variables that reached zero. For contact
 //! forces the free set stays small (a wrench has six components), so each factorisation is tiny;
 //! that is why it is used here rather than a general box-QP that factors every variable off its
@@ -27,8 +28,10 @@ pub struct Nnls<const N: usize> {
     /// Free variables, in the order they were freed; `set[..n_set]` is valid.
     set: [usize; N],
     n_set: usize,
-    /// Lower Cholesky factor of H on the free set (compact indices, row-major).
+    /// Lower Cholesky factor of H on the free set (compact indices, row-major); its first
+    /// `factored` rows are valid (freeing a variable appends one row, O(n²)).
     chol: [[f64; N]; N],
+    factored: usize,
     z: [f64; N],
     w: [f64; N],
 }
@@ -45,6 +48,7 @@ impl<const N: usize> Nnls<N> {
             set: [0; N],
             n_set: 0,
             chol: [[0.0; N]; N],
+            factored: 0,
             z: [0.0; N],
             w: [0.0; N],
         }
@@ -61,6 +65,7 @@ impl<const N: usize> Nnls<N> {
     ) -> NnlsInfo {
         x.fill(0.0);
         self.n_set = 0;
+        self.factored = 0;
         let scale = g
             .iter()
             .fold(0.0f64, |m, v| m.max(v.abs()))
@@ -90,6 +95,7 @@ impl<const N: usize> Nnls<N> {
                 if !self.solve_on_set(h, g) {
                     // H not positive definite on the set (degenerate input): drop the newcomer.
                     self.n_set -= 1;
+                    self.factored = self.factored.min(self.n_set);
                     info.converged = false;
                     return self.finish(x, info);
                 }
@@ -126,6 +132,8 @@ impl<const N: usize> Nnls<N> {
                         kept += 1;
                     } else {
                         x[i] = 0.0;
+                        // Rows from the first one dropped on must be factored again.
+                        self.factored = self.factored.min(kept);
                     }
                 }
                 self.n_set = kept;
@@ -145,7 +153,7 @@ impl<const N: usize> Nnls<N> {
     /// z = H_SS⁻¹ g_S on the current set by Cholesky; false if a pivot is not positive.
     fn solve_on_set(&mut self, h: &[[f64; N]; N], g: &[f64; N]) -> bool {
         let n = self.n_set;
-        for a in 0..n {
+        for a in self.factored.min(n)..n {
             for b in 0..=a {
                 let mut s = h[self.set[a]][self.set[b]];
                 for k in 0..b {
@@ -153,6 +161,7 @@ impl<const N: usize> Nnls<N> {
                 }
                 if a == b {
                     if !(s > 0.0) {
+                        self.factored = a;
                         return false;
                     }
                     self.chol[a][a] = s.sqrt();
@@ -161,6 +170,7 @@ impl<const N: usize> Nnls<N> {
                 }
             }
         }
+        self.factored = n;
         for a in 0..n {
             let mut s = g[self.set[a]];
             for k in 0..a {
