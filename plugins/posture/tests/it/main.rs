@@ -3,3 +3,4 @@ mod alloc;
 mod qp;
 mod solver;
 mod study;
+mod trials;

@@ -1,0 +1,187 @@
+//! Real trials (issue 8 §6, §7): OpenSim's gait2354 subject01 calibrated on its static trial and
+//! solved on its walk, compared with OpenSim's own IK of the same walk; opensim-core's walking2
+//! with the joint-centres set. Needs the shared data (`bip_testkit::shared_data`); skipped on a
+//! machine without it, a failure under `BIPMIRROR_STRICT=1`.
+
+use std::path::Path;
+
+use bip_capture::files::{self, ReadOptions, Recording};
+use bip_model::{MarkerSet, Model};
+use bip_posture::clinical::{clinical_angles, clinical_index};
+use bip_posture::{Posture, PostureFlags, Solver, SolverConfig, calibrate_frames};
+
+fn read(path: &Path) -> Recording {
+    files::read(path, &ReadOptions::default()).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The columns `names` of an OpenSim `.mot` (time first), one row per line.
+fn mot_columns(path: &Path, names: &[&str]) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).expect("reference .mot");
+    let mut lines = text.lines().skip_while(|l| l.trim() != "endheader").skip(1);
+    let header: Vec<&str> = lines.next().expect("header").split_whitespace().collect();
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| header.iter().position(|h| h == n).expect("column"))
+        .collect();
+    let mut cols = vec![Vec::new(); names.len()];
+    for l in lines.filter(|l| !l.trim().is_empty()) {
+        let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+        for (c, &i) in idx.iter().enumerate() {
+            cols[c].push(v[i]);
+        }
+    }
+    cols
+}
+
+/// Pearson correlation and the RMS of the difference once its mean is removed.
+fn compare(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut sab, mut saa, mut sbb, mut sd, mut sd2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma).powi(2);
+        sbb += (y - mb).powi(2);
+        sd += x - y;
+        sd2 += (x - y).powi(2);
+    }
+    let r = sab / (saa * sbb).sqrt();
+    (r, (sd2 / n - (sd / n).powi(2)).max(0.0).sqrt())
+}
+
+/// Calibrates the subject on the calibration recording, then solves every frame of `trial`.
+fn solve_trial(set: &MarkerSet, calib: &Recording, trial: &Recording) -> (Solver, Vec<Posture>) {
+    let model = Model::bip2000();
+    let cfg = SolverConfig {
+        calibrate_offsets: true,
+        ..SolverConfig::default()
+    };
+    let c = calibrate_frames(&model, set, &cfg, &calib.frames, 60).expect("calibrates");
+    assert!(c.trusted(), "calibration warnings: {:?}", c.warnings);
+    let mut solver = Solver::new(model, set.clone(), cfg);
+    solver.apply_calibration(c);
+    let postures = trial.frames.iter().map(|f| solver.solve(f)).collect();
+    (solver, postures)
+}
+
+#[test]
+fn subject01_walk_matches_opensim_ik() {
+    let Some(data) = bip_testkit::shared_data() else {
+        return;
+    };
+    let dir = data.join("walking/opensim-gait2354");
+    let model = Model::bip2000();
+    let set = MarkerSet::builtin("opensim-gait2354", &model).unwrap();
+    let stat = read(&dir.join("subject01_static.trc"));
+    let walk = read(&dir.join("subject01_walk1.trc"));
+    assert_eq!(
+        MarkerSet::detect(&walk.labels, &model)
+            .set
+            .map(|s| s.name().to_string()),
+        Some("opensim-gait2354".into())
+    );
+    let (_, postures) = solve_trial(&set, &stat, &walk);
+    // Marker fit: OpenSim's guideline (RMS ≤ 2 cm, max ≤ 4 cm) on the lower-body markers; the
+    // head and shoulder markers ride on BIP's rigid trunk box and are reported, not bounded.
+    let (mut sum2, mut n) = (0.0, 0);
+    for p in &postures {
+        assert!(p.q.iter().all(|v| v.is_finite()));
+        assert!(!p.report.flags.contains(PostureFlags::HELD_PREDICTION));
+        sum2 += p.report.residual_rms_m.powi(2);
+        n += 1;
+    }
+    let rms = (sum2 / n as f64).sqrt();
+    assert!(rms <= 0.02, "marker RMS {rms} m");
+    // Angles against OpenSim's IK at its times (0.4 to 1.6 s of the walk).
+    let names = [
+        "time",
+        "knee_angle_r",
+        "knee_angle_l",
+        "hip_flexion_r",
+        "hip_flexion_l",
+        "ankle_angle_r",
+        "ankle_angle_l",
+    ];
+    let reference = mot_columns(&dir.join("reference/subject01_walk1_ik.mot"), &names);
+    let ours = |name: &str, t: f64| {
+        let k = walk
+            .frames
+            .iter()
+            .position(|f| (f.time - t).abs() < 1e-3)
+            .expect("reference time is a frame time");
+        clinical_angles(&postures[k].q)[clinical_index(name).unwrap()].to_degrees()
+    };
+    for (col, ours_name, sign, min_r, max_rms) in [
+        (1, "knee_flexion_r", -1.0, 0.95, 5.0),
+        (2, "knee_flexion_l", -1.0, 0.95, 5.0),
+        (3, "hip_flexion_r", 1.0, 0.95, 5.0),
+        (4, "hip_flexion_l", 1.0, 0.95, 5.0),
+        (5, "ankle_dorsiflexion_r", 1.0, 0.8, 5.0),
+        (6, "ankle_dorsiflexion_l", 1.0, 0.8, 5.0),
+    ] {
+        let b: Vec<f64> = reference[col].iter().map(|v| sign * v).collect();
+        let a: Vec<f64> = reference[0].iter().map(|&t| ours(ours_name, t)).collect();
+        let (r, rms) = compare(&a, &b);
+        assert!(
+            r >= min_r && rms <= max_rms,
+            "{ours_name}: r {r:.3}, offset-free RMS {rms:.2} deg"
+        );
+    }
+}
+
+/// walking2 with the joint-centres set, calibrated on the trial itself: never diverges (finite,
+/// no residual beyond a few centimetres, no jump between frames beyond the motion), the frames
+/// with the joint centres fitted closely.
+#[test]
+fn walking2_joint_centres_tracks_without_divergence() {
+    let Some(data) = bip_testkit::shared_data() else {
+        return;
+    };
+    let trial = read(&data.join("walking/opensim-core-c3d/walking2.c3d"));
+    let model = Model::bip2000();
+    let set = MarkerSet::detect(&trial.labels, &model)
+        .set
+        .expect("a built-in set fits walking2");
+    assert_eq!(set.name(), "joint-centres");
+    let (_, postures) = solve_trial(&set, &trial, &trial);
+    let mut steps = Vec::new();
+    let (mut sum2, mut n) = (0.0, 0usize);
+    let mut worst_rms: f64 = 0.0;
+    let mut worst_max: f64 = 0.0;
+    for (k, p) in postures.iter().enumerate() {
+        assert!(p.q.iter().all(|v| v.is_finite()), "frame {k}");
+        if p.report.flags.contains(PostureFlags::HELD_PREDICTION) {
+            continue;
+        }
+        worst_rms = worst_rms.max(p.report.residual_rms_m);
+        sum2 += p.report.residual_rms_m.powi(2);
+        n += 1;
+        worst_max = worst_max.max(p.report.residual_max_m);
+        let unobserved = |p: &Posture| {
+            p.report.flags.contains(PostureFlags::PRIOR_APPLIED)
+                || p.report.flags.contains(PostureFlags::HELD_PREDICTION)
+        };
+        if k > 0 && !unobserved(p) && !unobserved(&postures[k - 1]) {
+            // Continuity: few knee steps above 5 degrees, none above 20, between frames that see
+            // every direction
+            // (an unobserved knee held by the prior jumps when its markers appear; where the
+            // lab's joint centres appear, frame 423, the knee steps by about 5 degrees from the
+            // cluster-based to the centre-based angle).
+            let c0 = clinical_angles(&postures[k - 1].q);
+            let c1 = clinical_angles(&p.q);
+            let i = clinical_index("knee_flexion_r").unwrap();
+            let step = (c1[i] - c0[i]).abs().to_degrees();
+            if step > 5.0 {
+                steps.push((k, step));
+            }
+        }
+    }
+    assert!(
+        steps.len() <= 3 && steps.iter().all(|s| s.1 < 20.0),
+        "knee steps (frame, degrees): {steps:?}"
+    );
+    assert!(worst_max < 0.08, "largest residual {worst_max} m");
+    assert!(worst_rms < 0.04, "largest frame RMS {worst_rms} m");
+    let rms = (sum2 / n.max(1) as f64).sqrt();
+    assert!(rms <= 0.02, "marker RMS {rms} m over the solved frames");
+}
