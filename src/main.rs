@@ -35,6 +35,8 @@ enum Command {
     Calibrate(cli::calibrate::CalibrateArgs),
     /// Reproduce the numerical study of the 2002 report on the synthetic subject.
     Study(cli::study::StudyArgs),
+    /// Simulate BIP2000 in rapier3d tracking a posture series (CSV, JSON figures, report).
+    Simulate(cli::simulate::SimulateArgs),
     /// Model tools (URDF export).
     Model(cli::model::ModelArgs),
     /// Dynamics of a motion on BIP: inverse dynamics with contact forces and the pelvis residual.
@@ -65,6 +67,7 @@ fn main() -> ExitCode {
         Some(Command::Solve(a)) => cli::solve::run(a),
         Some(Command::Calibrate(a)) => cli::calibrate::run(a),
         Some(Command::Study(a)) => cli::study::run(a),
+        Some(Command::Simulate(a)) => cli::simulate::run(a),
         Some(Command::Model(a)) => cli::model::run(a),
         Some(Command::Dynamics(a)) => cli::dynamics::run(a),
         Some(Command::Emulate(a)) => cli::serial::emulate(a),

@@ -1,14 +1,15 @@
 //! One module per subcommand: its arguments (clap) and a `run`-style entry point that returns a
 //! [`CliError`]. The algorithms live in the `plugins/` crates; these modules only wire them.
 
-pub mod dynamics;
 pub mod calibrate;
+pub mod dynamics;
 pub mod files;
 pub mod forces;
 pub mod gui;
 pub mod headless;
 pub mod model;
 pub mod serial;
+pub mod simulate;
 pub mod solve;
 pub mod study;
 

@@ -1,4 +1,4 @@
-//! `bipmirror model …`: tools on the robot model (URDF export).
+//! `bipmirror model …`: tools on the robot model (URDF and MJCF export).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -19,6 +19,25 @@ pub struct ModelArgs {
 pub enum ModelCommand {
     /// Write the model as URDF to standard output (joints named q1_… q21_…, tags as links T01…).
     ExportUrdf(ExportUrdfArgs),
+    /// Write the model as MJCF (MuJoCo): free pelvis, hinges on the joint axes, foot boxes,
+    /// ground plane, Y up with gravity along -Y.
+    ExportMjcf(ExportMjcfArgs),
+}
+
+/// Options of `model export-mjcf`.
+#[derive(clap::Args)]
+pub struct ExportMjcfArgs {
+    /// The MJCF file to write.
+    #[arg(short, long, value_name = "FILE.xml")]
+    pub output: PathBuf,
+    /// Friction coefficient of the feet and the ground.
+    #[arg(long, default_value_t = 0.8)]
+    pub mu: f64,
+    /// No rotor inertias (armature) on the joints.
+    #[arg(long)]
+    pub no_armature: bool,
+    #[command(flatten)]
+    pub model: ExportUrdfArgs,
 }
 
 /// Options of `model export-urdf`.
@@ -36,10 +55,31 @@ pub struct ExportUrdfArgs {
 pub fn run(a: ModelArgs) -> CliResult {
     match a.command {
         ModelCommand::ExportUrdf(args) => export_urdf(args),
+        ModelCommand::ExportMjcf(args) => export_mjcf(args),
     }
 }
 
 fn export_urdf(args: ExportUrdfArgs) -> CliResult {
+    let (model, dims) = model_and_dims(&args)?;
+    print!("{}", bip_model::urdf::export(&model, dims));
+    Ok(())
+}
+
+fn export_mjcf(args: ExportMjcfArgs) -> CliResult {
+    if !(args.mu.is_finite() && args.mu >= 0.0) {
+        return Err(format!("--mu must be a number ≥ 0, got {}", args.mu).into());
+    }
+    let (model, dims) = model_and_dims(&args.model)?;
+    let xml = bip_model::mjcf::export(&model, dims, args.mu, !args.no_armature)?;
+    std::fs::write(&args.output, xml)
+        .map_err(|e| format!("cannot write {}: {e}", args.output.display()))?;
+    Ok(())
+}
+
+/// The model (built-in or from `--model`) and the body dimensions of the options.
+fn model_and_dims(
+    args: &ExportUrdfArgs,
+) -> Result<(Arc<Model>, [f64; 4]), Box<dyn std::error::Error>> {
     let dims = parse_dims(args.dims.as_deref())?;
     let model = match &args.model {
         Some(path) => {
@@ -49,8 +89,7 @@ fn export_urdf(args: ExportUrdfArgs) -> CliResult {
         }
         None => Model::bip2000(),
     };
-    print!("{}", bip_model::urdf::export(&model, dims));
-    Ok(())
+    Ok((model, dims))
 }
 
 fn parse_dims(dims: Option<&[f64]>) -> Result<[f64; 4], String> {

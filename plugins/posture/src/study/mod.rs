@@ -17,7 +17,7 @@ pub mod doublets;
 mod hidden;
 mod metrics;
 pub mod noise;
-mod output;
+pub mod output;
 mod postures;
 pub mod rank;
 mod reconstruct;

@@ -1,4 +1,5 @@
-//! Study outputs: a table written as CSV and as markdown, and line/point charts as PNG.
+//! Study outputs: a table written as CSV and as markdown, and line/point charts as PNG (the
+//! charts are public: `simulate --report` draws with them too).
 
 use super::StudyError;
 use plotters::prelude::*;
@@ -83,19 +84,19 @@ pub(crate) fn e(v: f64) -> String {
 
 /// How a series is drawn.
 #[derive(Clone, Copy, PartialEq)]
-pub(crate) enum Style {
+pub enum Style {
     Line,
     Points,
 }
 
-pub(crate) struct Series {
+pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
     pub style: Style,
 }
 
 /// A 2D chart; with `log_y` the y values are drawn as log10 (ticks labelled with the value).
-pub(crate) struct Chart {
+pub struct Chart {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
