@@ -173,6 +173,23 @@ pub struct SimState {
     pub event: Option<EventKind>,
 }
 
+impl SimState {
+    /// The robot placed at `q` with rates `qd` at `time`: no torque, contact or error yet.
+    fn placed(time: f64, q: Q, qd: [f64; NV]) -> Self {
+        Self {
+            time,
+            q,
+            qd,
+            tau: [0.0; NV],
+            feet: [FootContact::default(); 2],
+            assist: Wrench::default(),
+            joint_error_max: 0.0,
+            pelvis_error: 0.0,
+            event: None,
+        }
+    }
+}
+
 /// A rapier multibody of the robot tracking a [`Reference`].
 pub struct Simulation {
     model: Arc<Model>,
@@ -264,17 +281,7 @@ impl Simulation {
             world,
             handles,
             explicit: [0.0; NJ],
-            state: SimState {
-                time: 0.0,
-                q: first.q,
-                qd: first.qd,
-                tau: [0.0; NV],
-                feet: [FootContact::default(); 2],
-                assist: Wrench::default(),
-                joint_error_max: 0.0,
-                pelvis_error: 0.0,
-                event: None,
-            },
+            state: SimState::placed(0.0, first.q, first.qd),
             origin_time: 0.0,
             steps_since_origin: 0,
             total_steps: 0,
@@ -422,17 +429,7 @@ impl Simulation {
         self.steps_since_origin = 0;
         let q = with_dims(&r.q, self.layout.dims);
         self.model.forward_kinematics(&mut self.data_sim, &q);
-        self.state = SimState {
-            time: t,
-            q,
-            qd: r.qd,
-            tau: [0.0; NV],
-            feet: [FootContact::default(); 2],
-            assist: Wrench::default(),
-            joint_error_max: 0.0,
-            pelvis_error: 0.0,
-            event: None,
-        };
+        self.state = SimState::placed(t, q, r.qd);
         self.cache_snapshot();
     }
 
