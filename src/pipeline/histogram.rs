@@ -33,7 +33,8 @@ impl Histogram {
         if !us.is_finite() || us < 0.0 {
             return;
         }
-        self.hdr.saturating_record((us.ceil() as u64).clamp(1, HIGHEST_US));
+        self.hdr
+            .saturating_record((us.ceil() as u64).clamp(1, HIGHEST_US));
         self.sum_us += us;
         self.max_us = self.max_us.max(us);
     }

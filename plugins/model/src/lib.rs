@@ -36,8 +36,8 @@ pub mod feet;
 pub mod kinematics;
 pub mod limits;
 pub mod markerset;
-pub mod model;
 pub mod mjcf;
+pub mod model;
 pub mod model_file;
 pub mod urdf;
 

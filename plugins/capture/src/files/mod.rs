@@ -333,8 +333,7 @@ pub fn read_with_plates(
     let bytes = std::fs::read(path).map_err(io_err(path))?;
     let rec = read_bytes(&bytes, format, opts).map_err(|e| e.at(path))?;
     let plates = match format {
-        Format::C3d => c3d::force_plates(&bytes, &rec)
-            .map_err(|e| FormatError::C3d(e).at(path))?,
+        Format::C3d => c3d::force_plates(&bytes, &rec).map_err(|e| FormatError::C3d(e).at(path))?,
         _ => ForcePlates::none(&rec.source.conversion),
     };
     Ok((rec, plates))
