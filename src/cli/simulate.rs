@@ -8,7 +8,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use bip_dynamics::series::{DEFAULT_CUTOFF_HZ, PostureSeries};
+use bip_dynamics::series::DEFAULT_CUTOFF_HZ;
 use bip_dynamics::sim::{
     Assist, EventKind, Reference, RunMetrics, RunSummary, SimConfig, SimState, Simulation,
 };
@@ -69,7 +69,7 @@ struct Run {
 
 pub fn run(a: SimulateArgs) -> CliResult {
     let input = a.input.display().to_string();
-    let series = load_series(&a.input)?;
+    let series = super::dynamics::load_postures(&a.input)?;
     let motion = series
         .motion(a.cutoff)
         .map_err(|e| format!("{input}: {e}"))?;
@@ -105,23 +105,6 @@ pub fn run(a: SimulateArgs) -> CliResult {
 }
 
 /// A posture CSV (its header names `q1` … `q25`) or a recording to solve first.
-fn load_series(path: &Path) -> Result<PostureSeries, Box<dyn std::error::Error>> {
-    let name = path.display();
-    let is_csv = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-    if is_csv {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {name}: {e}"))?;
-        let header = text.lines().next().unwrap_or("");
-        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-        if cols.contains(&"q1") && cols.contains(&"q25") {
-            return PostureSeries::parse_csv(&text).map_err(|e| format!("{name}: {e}").into());
-        }
-    }
-    let (time, q) = super::solve::solve_recording(path).map_err(|e| format!("{name}: {e}"))?;
-    Ok(PostureSeries { time, q })
-}
-
 fn simulate(mut sim: Simulation, progress: bool) -> Result<Run, Box<dyn std::error::Error>> {
     let times = sim.reference().times().to_vec();
     let dt = sim.config().dt;
