@@ -1,7 +1,8 @@
 //! bip_capture: where marker frames come from.
 //!
-//! Every source (the NDI Combined API serial driver, the device emulator behind it, C3D/TRC/CSV
-//! recordings, the synthetic walking subject) produces [`MarkerFrame`]s in model units (m, Y up).
+//! Every source (the NDI Combined API serial driver, the Qualisys QTM RT and OptiTrack NatNet
+//! network clients, the emulators behind them, C3D/TRC/CSV recordings, the synthetic walking
+//! subject) produces [`MarkerFrame`]s in model units (m, Y up).
 //! The crate also writes files and records live capture without losing frames.
 //!
 //! ```
@@ -14,8 +15,10 @@
 pub mod files;
 pub mod frame;
 pub mod ndi;
+pub mod net;
 #[cfg(feature = "bevy")]
 pub mod plugin;
+pub mod qtm;
 pub mod recorder;
 pub mod synthetic;
 

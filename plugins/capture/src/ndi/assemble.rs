@@ -7,7 +7,8 @@
 //! extended across wrap-around) is the clock: gaps are counted as dropped frames.
 
 use super::bx::TrackingData;
-use super::labelling::{LabelCounts, Labeller, MAX_LABELS};
+use super::labelling::{LabelCounts, MAX_LABELS, Tracks};
+use crate::frame::FrameClock;
 use crate::{FrameFlags, MarkerFrame};
 use nalgebra::Point3;
 use std::sync::Arc;
@@ -32,9 +33,6 @@ pub struct AssemblyCounts {
 }
 
 const UNMAPPED: u16 = u16::MAX;
-/// Frames a prediction stays valid after its marker was last seen.
-const MAX_AGE: u32 = 120;
-
 pub struct Assembler {
     configured: Option<Vec<String>>,
     labels: Option<Arc<[String]>>,
@@ -43,17 +41,10 @@ pub struct Assembler {
     pub rate_hz: f64,
     pub to_metres: f64,
     mode: LabelMode,
-    last_raw: Option<u32>,
-    last_no: u64,
-    started: bool,
-    prev: Vec<Option<Point3<f64>>>,
-    prev2: Vec<Option<Point3<f64>>>,
-    age: Vec<u32>,
-    predicted: Vec<Option<Point3<f64>>>,
+    clock: FrameClock,
+    tracks: Tracks,
     candidates: Vec<Point3<f64>>,
     origin: Vec<u16>,
-    assignment: Vec<Option<usize>>,
-    labeller: Box<Labeller>,
 }
 
 impl Assembler {
@@ -71,17 +62,10 @@ impl Assembler {
             rate_hz,
             to_metres,
             mode,
-            last_raw: None,
-            last_no: 0,
-            started: false,
-            prev: Vec::new(),
-            prev2: Vec::new(),
-            age: Vec::new(),
-            predicted: Vec::new(),
+            clock: FrameClock::default(),
+            tracks: Tracks::new(0),
             candidates: Vec::with_capacity(2 * MAX_LABELS),
             origin: Vec::with_capacity(2 * MAX_LABELS),
-            assignment: Vec::new(),
-            labeller: Box::default(),
         }
     }
 
@@ -92,7 +76,7 @@ impl Assembler {
 
     /// Forgets the frame clock (after a reconnect the device counts from anew).
     pub fn restart_clock(&mut self) {
-        self.last_raw = None;
+        self.clock.restart();
     }
 
     fn fix_layout(&mut self, data: &TrackingData) {
@@ -125,11 +109,7 @@ impl Assembler {
         }
         let n = names.len();
         self.labels = Some(names.into());
-        self.prev = vec![None; n];
-        self.prev2 = vec![None; n];
-        self.age = vec![MAX_AGE + 1; n];
-        self.predicted = vec![None; n];
-        self.assignment = vec![None; n];
+        self.tracks = Tracks::new(n);
     }
 
     /// The frame for this reply, or `None` for a duplicate of the previous frame number.
@@ -146,28 +126,11 @@ impl Assembler {
             return (None, counts);
         };
         // Frame number: the device's, extended to 64 bits; a host count if it sends none.
-        let frame_no = match (data.frame_number(), self.last_raw) {
-            (Some(raw), Some(last)) => {
-                let step = raw.wrapping_sub(last);
-                if step == 0 {
-                    counts.duplicate = true;
-                    return (None, counts);
-                }
-                if step < 1 << 31 {
-                    counts.dropped = u64::from(step - 1);
-                    self.last_no + u64::from(step)
-                } else {
-                    // Went backwards: the device restarted its count.
-                    self.last_no + 1
-                }
-            }
-            (Some(raw), None) if self.started => u64::from(raw).max(self.last_no + 1),
-            (Some(raw), None) => u64::from(raw),
-            (None, _) => host_frame,
+        let Some((frame_no, dropped)) = self.clock.tick(data.frame_number(), host_frame) else {
+            counts.duplicate = true;
+            return (None, counts);
         };
-        self.last_raw = data.frame_number();
-        self.started = true;
-        self.last_no = frame_no;
+        counts.dropped = dropped;
         let mut frame =
             MarkerFrame::empty(labels.clone(), frame_no as f64 / self.rate_hz, frame_no);
         if counts.dropped > 0 {
@@ -223,27 +186,17 @@ impl Assembler {
                         self.origin.push(UNMAPPED);
                     }
                 }
-                self.predict();
-                if self.predicted.iter().all(Option::is_none) {
-                    // Bootstrap: with no history, take the order given when the count fits.
-                    if self.candidates.len() == labels.len() {
-                        for (slot, p) in frame.markers.iter_mut().zip(&self.candidates) {
-                            *slot = Some(*p);
-                        }
-                    }
-                } else {
-                    counts.labelling = self.labeller.label(
-                        &self.predicted,
-                        &self.candidates,
-                        gate_m,
-                        &mut self.assignment,
-                    );
-                    for (label, a) in self.assignment.iter().enumerate() {
-                        if let Some(c) = *a {
-                            frame.markers[label] = Some(self.candidates[c]);
-                            if self.origin[c] != UNMAPPED && usize::from(self.origin[c]) != label {
-                                counts.identity_swaps += 1;
-                            }
+                if let Some(c) = self
+                    .tracks
+                    .label(&self.candidates, gate_m, &mut frame.markers)
+                {
+                    counts.labelling = c;
+                    for (label, a) in self.tracks.assignment().iter().enumerate() {
+                        if let Some(c) = *a
+                            && self.origin[c] != UNMAPPED
+                            && usize::from(self.origin[c]) != label
+                        {
+                            counts.identity_swaps += 1;
                         }
                     }
                     frame.flags.insert(FrameFlags::RELABELLED);
@@ -251,28 +204,8 @@ impl Assembler {
             }
         }
         frame.sanitize();
-        for i in 0..frame.markers.len() {
-            match frame.markers[i] {
-                Some(p) => {
-                    self.prev2[i] = if self.age[i] == 0 { self.prev[i] } else { None };
-                    self.prev[i] = Some(p);
-                    self.age[i] = 0;
-                }
-                None => self.age[i] = self.age[i].saturating_add(1),
-            }
-        }
+        self.tracks.observe(&frame.markers);
         (Some(frame), counts)
-    }
-
-    /// Constant-velocity prediction of every label for the next frame.
-    fn predict(&mut self) {
-        for i in 0..self.predicted.len() {
-            self.predicted[i] = match (self.prev[i], self.prev2[i], self.age[i]) {
-                (_, _, a) if a > MAX_AGE => None,
-                (Some(p), Some(q), 0) => Some(p + (p - q)),
-                (p, _, _) => p,
-            };
-        }
     }
 }
 

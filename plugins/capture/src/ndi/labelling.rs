@@ -187,6 +187,89 @@ pub fn label_by_prediction(
     Labeller::default().label(predicted, stray, gate_m, assignment)
 }
 
+/// Frames a prediction stays valid after its marker was last seen.
+const MAX_AGE: u32 = 120;
+
+/// Constant-velocity tracks of a stream's labels, used to label the next frame's unlabelled
+/// markers: the history of each label, its prediction, and the [`Labeller`] workspace (sized
+/// once: labelling a frame allocates nothing).
+pub struct Tracks {
+    prev: Vec<Option<Point3<f64>>>,
+    prev2: Vec<Option<Point3<f64>>>,
+    age: Vec<u32>,
+    predicted: Vec<Option<Point3<f64>>>,
+    assignment: Vec<Option<usize>>,
+    labeller: Box<Labeller>,
+}
+
+impl Tracks {
+    /// Tracks of `n` labels, none seen yet.
+    pub fn new(n: usize) -> Self {
+        Tracks {
+            prev: vec![None; n],
+            prev2: vec![None; n],
+            age: vec![MAX_AGE + 1; n],
+            predicted: vec![None; n],
+            assignment: vec![None; n],
+            labeller: Box::default(),
+        }
+    }
+
+    /// Labels `candidates` into `out` (one slot per label). Without any prediction (the
+    /// start, or every label lost for long) the candidates are taken in order when their count
+    /// fits, and `None` is returned; otherwise the counts of the assignment.
+    pub fn label(
+        &mut self,
+        candidates: &[Point3<f64>],
+        gate_m: f64,
+        out: &mut [Option<Point3<f64>>],
+    ) -> Option<LabelCounts> {
+        for i in 0..self.predicted.len() {
+            self.predicted[i] = match (self.prev[i], self.prev2[i], self.age[i]) {
+                (_, _, a) if a > MAX_AGE => None,
+                (Some(p), Some(q), 0) => Some(p + (p - q)),
+                (p, _, _) => p,
+            };
+        }
+        if self.predicted.iter().all(Option::is_none) {
+            if candidates.len() == out.len() {
+                for (slot, p) in out.iter_mut().zip(candidates) {
+                    *slot = Some(*p);
+                }
+            }
+            return None;
+        }
+        let counts = self
+            .labeller
+            .label(&self.predicted, candidates, gate_m, &mut self.assignment);
+        for (slot, a) in out.iter_mut().zip(&self.assignment) {
+            if let Some(c) = *a {
+                *slot = Some(candidates[c]);
+            }
+        }
+        Some(counts)
+    }
+
+    /// Which candidate each label received in the last [`Self::label`].
+    pub fn assignment(&self) -> &[Option<usize>] {
+        &self.assignment
+    }
+
+    /// Records a frame's final markers (one per label) as the tracks' history.
+    pub fn observe(&mut self, markers: &[Option<Point3<f64>>]) {
+        for (i, m) in markers.iter().enumerate().take(self.prev.len()) {
+            match m {
+                Some(p) => {
+                    self.prev2[i] = if self.age[i] == 0 { self.prev[i] } else { None };
+                    self.prev[i] = Some(*p);
+                    self.age[i] = 0;
+                }
+                None => self.age[i] = self.age[i].saturating_add(1),
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
