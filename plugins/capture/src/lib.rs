@@ -14,6 +14,7 @@
 
 pub mod files;
 pub mod frame;
+pub mod natnet;
 pub mod ndi;
 pub mod net;
 #[cfg(feature = "bevy")]

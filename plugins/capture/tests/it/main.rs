@@ -1,5 +1,6 @@
 //! Integration tests of bip_capture: one binary, one module per area.
 mod files;
+mod natnet;
 mod plates;
 mod qtm;
 mod serial;
