@@ -90,8 +90,20 @@ pub struct SourceArgs {
     #[arg(long, value_enum, default_value_t)]
     pub source: SourceKind,
     /// Serial port of a real NDI tracker (overrides `--source`).
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["qtm", "natnet", "replay"])]
     pub port: Option<String>,
+    /// Qualisys QTM's real-time server, HOST[:PORT] (port 22223 by default; overrides `--source`).
+    #[arg(long, conflicts_with_all = ["natnet", "replay"])]
+    pub qtm: Option<String>,
+    /// OptiTrack Motive's NatNet server, HOST[:PORT] (command port 1510 by default; unicast).
+    #[arg(long, conflicts_with = "replay")]
+    pub natnet: Option<String>,
+    /// A recording (C3D, TRC, CSV) streamed as a live source at its own rate.
+    #[arg(long)]
+    pub replay: Option<PathBuf>,
+    /// Speed of `--replay` (1 = the recording's own rate).
+    #[arg(long, default_value_t = 1.0)]
+    pub replay_speed: f64,
     /// Standard deviation of the noise on the synthetic markers (mm).
     #[arg(long, default_value_t = 0.5)]
     pub noise_mm: f64,
@@ -114,10 +126,22 @@ impl SourceArgs {
             duration_s: 24.0 * 3600.0,
             ..SubjectConfig::default()
         };
-        let spec = match (&self.port, self.source) {
-            (Some(port), _) => SourceSpec::Device { port: port.clone() },
-            (None, SourceKind::Emulated) => SourceSpec::Emulated(subject),
-            (None, SourceKind::Synthetic) => SourceSpec::Synthetic(subject),
+        let spec = if let Some(port) = &self.port {
+            SourceSpec::Device { port: port.clone() }
+        } else if let Some(addr) = &self.qtm {
+            SourceSpec::Qtm { addr: addr.clone() }
+        } else if let Some(addr) = &self.natnet {
+            SourceSpec::NatNet { addr: addr.clone() }
+        } else if let Some(path) = &self.replay {
+            SourceSpec::Replay {
+                path: path.clone(),
+                speed: self.replay_speed,
+            }
+        } else {
+            match self.source {
+                SourceKind::Emulated => SourceSpec::Emulated(subject),
+                SourceKind::Synthetic => SourceSpec::Synthetic(subject),
+            }
         };
         Ok((spec, model, set, cfg))
     }

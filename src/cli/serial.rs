@@ -1,4 +1,5 @@
-//! `bipmirror emulate` (a virtual NDI tracker) and `bipmirror record` (a live device to C3D).
+//! `bipmirror emulate` (a virtual NDI tracker, or with `--qtm` / `--natnet` a Qualisys QTM or
+//! OptiTrack Motive server on the network) and `bipmirror record` (a live device to C3D).
 
 use super::CliResult;
 use bip_capture::ndi::emulator::{
@@ -25,15 +26,29 @@ pub struct EmulateArgs {
     #[arg(long, default_value_t = 600.0)]
     rate: f64,
     /// Serve a new pseudo-terminal; the first line printed is the device path (the default).
-    #[arg(long, conflicts_with = "port")]
+    #[arg(long, conflicts_with_all = ["port", "qtm", "natnet"])]
     pty: bool,
+    /// Emulate Qualisys QTM's real-time server (TCP) instead of an NDI tracker; the first line
+    /// printed is the address listened on.
+    #[arg(long, conflicts_with_all = ["port", "natnet"])]
+    qtm: bool,
+    /// Emulate OptiTrack Motive's NatNet server (UDP unicast) instead of an NDI tracker.
+    #[arg(long, conflicts_with = "port")]
+    natnet: bool,
+    /// Address to listen on with --qtm or --natnet (default 127.0.0.1:22223, 127.0.0.1:1510).
+    #[arg(long)]
+    listen: Option<String>,
+    /// NatNet version of the stream with --natnet (3.0 to 4.1).
+    #[arg(long, default_value = "4.1")]
+    natnet_version: String,
     /// Serve a real serial port instead.
     #[arg(long)]
     port: Option<String>,
     /// Keep this symbolic link pointing at the current pty (survives hang-up faults).
     #[arg(long)]
     link: Option<PathBuf>,
-    /// Faults to inject, e.g. `garbage=50,bad-crc=70,cut=90,error=110,ghost=20,swap=200,gap=300,silence=500:800,hangup=1000`.
+    /// Faults to inject, e.g. `garbage=50,bad-crc=70,cut=90,error=110,ghost=20,swap=200,gap=300,silence=500:800,hangup=1000`;
+    /// with --qtm or --natnet: `malformed=50,garbage=400,stall=300:800,disconnect=1000`.
     #[arg(long, default_value = "")]
     faults: String,
     /// How markers are reported: `tool` (identity by index, BX 0x0008) or `stray` (0x1000).
@@ -130,8 +145,43 @@ fn emulator_config(a: &EmulateArgs) -> Result<EmulatorConfig, Box<dyn std::error
     Ok(cfg)
 }
 
+/// `emulate --qtm` / `--natnet`: the server until `--seconds` passed (or forever).
+fn emulate_network(a: &EmulateArgs) -> CliResult {
+    let faults = a.faults.parse::<bip_capture::net::NetFaults>()?;
+    let emu = if a.qtm {
+        let mut cfg = bip_capture::qtm::QtmEmulatorConfig::new(feed(a)?);
+        cfg.faults = faults;
+        let listen = a.listen.as_deref().unwrap_or("127.0.0.1:22223");
+        bip_capture::qtm::emulator::spawn(listen, cfg)
+            .map_err(|e| format!("cannot listen on {listen}: {e}"))?
+    } else {
+        let mut cfg = bip_capture::natnet::NatNetEmulatorConfig::new(feed(a)?);
+        cfg.faults = faults;
+        cfg.version = a.natnet_version.parse()?;
+        let listen = a.listen.as_deref().unwrap_or("127.0.0.1:1510");
+        bip_capture::natnet::emulator::spawn(listen, cfg)
+            .map_err(|e| format!("cannot listen on {listen}: {e}"))?
+    };
+    let mut out = std::io::stdout();
+    writeln!(out, "{}", emu.addr())?;
+    out.flush()?;
+    let start = Instant::now();
+    while a.seconds.is_none_or(|s| start.elapsed().as_secs_f64() < s) && !emu.finished() {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let s = emu.stop()?;
+    eprintln!(
+        "emulator: {} connections, {} commands, {} frames, {} faults",
+        s.connections, s.commands, s.frames, s.faults
+    );
+    Ok(())
+}
+
 pub fn emulate(a: EmulateArgs) -> CliResult {
     let _ = a.synthetic;
+    if a.qtm || a.natnet {
+        return emulate_network(&a);
+    }
     let cfg = emulator_config(&a)?;
     if let Some(port) = &a.port {
         eprintln!("emulating an NDI tracker on {port}");

@@ -1,14 +1,20 @@
 //! Where live frames come from: the built-in emulated tracker (the synthetic subject streamed
-//! over a pseudo-terminal) read by the real serial driver, a real device, or the synthetic
-//! subject fed directly (no serial link). Each source runs its own thread and delivers
-//! [`Arrival`]s, stamped the moment the driver hands the frame over.
+//! over a pseudo-terminal) read by the real serial driver, a real device, a Qualisys QTM or
+//! OptiTrack Motive (NatNet) server on the network, a recording replayed at its own rate, or
+//! the synthetic subject fed directly (no serial link). Each source runs its own thread and
+//! delivers [`Arrival`]s, stamped the moment the driver hands the frame over.
 
 use bip_capture::MarkerFrame;
+use bip_capture::files::{FileError, Pace, ReadOptions, Replay};
+use bip_capture::natnet::{NatNetConfig, NatNetError};
 use bip_capture::ndi::emulator::{Delivery, EmulatorError, IterFeed};
 use bip_capture::ndi::{DriverConfig, Emulator, EmulatorConfig, EmulatorHandle, NdiError, Tracker};
+use bip_capture::net::NetSource;
+use bip_capture::qtm::{QtmConfig, QtmError};
 use bip_capture::synthetic::{Subject, SubjectConfig, SyntheticError};
 use bip_model::Model;
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
@@ -29,6 +35,12 @@ pub enum SourceSpec {
     Device { port: String },
     /// The synthetic walking subject, paced in real time, handed over without a serial link.
     Synthetic(SubjectConfig),
+    /// Qualisys QTM's real-time server, `HOST[:PORT]`.
+    Qtm { addr: String },
+    /// OptiTrack Motive's NatNet server (unicast), `HOST[:PORT]`.
+    NatNet { addr: String },
+    /// A recording (C3D, TRC, CSV) streamed at `speed` times its own rate.
+    Replay { path: PathBuf, speed: f64 },
 }
 
 /// Errors opening a source.
@@ -40,6 +52,14 @@ pub enum SourceError {
     Emulator(#[from] EmulatorError),
     #[error("tracker: {0}")]
     Tracker(#[from] NdiError),
+    #[error("QTM: {0}")]
+    Qtm(#[from] QtmError),
+    #[error("NatNet: {0}")]
+    NatNet(#[from] NatNetError),
+    #[error("replay: {0}")]
+    Replay(#[from] FileError),
+    #[error("replay speed must be a positive number, got {0}")]
+    ReplaySpeed(f64),
     #[error("could not start the source thread: {0}")]
     Thread(#[from] std::io::Error),
 }
@@ -98,13 +118,35 @@ impl Source {
                 };
                 let tracker = Tracker::connect(&path.to_string_lossy(), &driver)?;
                 let name = format!("built-in emulated NDI tracker on {}", path.display());
-                let mut source = Source::from_tracker(name, tracker)?;
+                let mut source = Source::from_driver(name, tracker)?;
                 source.emulator = Some(handle);
                 Ok(source)
             }
             SourceSpec::Device { port } => {
                 let tracker = Tracker::connect(&port, &DriverConfig::default())?;
-                Source::from_tracker(format!("NDI tracker on {port}"), tracker)
+                Source::from_driver(format!("NDI tracker on {port}"), tracker)
+            }
+            SourceSpec::Qtm { addr } => {
+                let src = bip_capture::qtm::connect(&addr, &QtmConfig::default())?;
+                Source::from_driver(format!("QTM: {}", src.stats().server), src)
+            }
+            SourceSpec::NatNet { addr } => {
+                let src = bip_capture::natnet::connect(&addr, &NatNetConfig::default())?;
+                Source::from_driver(format!("NatNet: {}", src.stats().server), src)
+            }
+            SourceSpec::Replay { path, speed } => {
+                if !(speed.is_finite() && speed > 0.0) {
+                    return Err(SourceError::ReplaySpeed(speed));
+                }
+                let mut rec = bip_capture::files::read(&path, &ReadOptions::default())?;
+                let rate_hz = rec.rate_hz * speed;
+                rec.rate_hz = rate_hz;
+                let replay = Replay::new(rec, Pace::OwnRate);
+                Source::spawn(
+                    format!("replay of {} at {speed}x", path.display()),
+                    rate_hz,
+                    move |tx, s, c| forward_replay(replay, tx, s, c),
+                )
             }
             SourceSpec::Synthetic(cfg) => {
                 let subject = Subject::new(model, cfg)?;
@@ -118,13 +160,11 @@ impl Source {
         }
     }
 
-    /// A source reading a connected tracker: a thread stamps each frame as the driver hands it
+    /// A source reading a connected driver: a thread stamps each frame as the driver hands it
     /// over and keeps the driver's counters.
-    fn from_tracker(name: String, tracker: Tracker) -> Result<Source, SourceError> {
-        let rate_hz = tracker.rate_hz();
-        Source::spawn(name, rate_hz, move |tx, s, c| {
-            forward_tracker(tracker, tx, s, c)
-        })
+    fn from_driver(name: String, driver: impl Driver) -> Result<Source, SourceError> {
+        let rate_hz = driver.rate_hz();
+        Source::spawn(name, rate_hz, move |tx, s, c| forward(driver, tx, s, c))
     }
 
     /// A source whose frames `produce` sends from its own thread until told to stop.
@@ -164,15 +204,76 @@ impl Drop for Source {
     }
 }
 
-fn forward_tracker(
-    tracker: Tracker,
-    tx: Sender<Arrival>,
-    stop: &AtomicBool,
-    counters: &SourceCounters,
-) {
-    let frames = tracker.frames().clone();
+/// What a source reads from a driver's counters.
+struct DriverCounts {
+    connected: bool,
+    frames: u64,
+    corrupt: u64,
+    /// Frames lost before the app (frame-number gaps, channel overflow).
+    lost: u64,
+}
+
+/// A driver with a reader thread of its own (the NDI tracker, the network clients).
+trait Driver: Send + 'static {
+    fn frames(&self) -> &Receiver<MarkerFrame>;
+    fn rate_hz(&self) -> f64;
+    fn counts(&self) -> DriverCounts;
+    /// Stops the driver; its final counts.
+    fn finish(self) -> DriverCounts;
+}
+
+impl Driver for Tracker {
+    fn frames(&self) -> &Receiver<MarkerFrame> {
+        Tracker::frames(self)
+    }
+    fn rate_hz(&self) -> f64 {
+        Tracker::rate_hz(self)
+    }
+    fn counts(&self) -> DriverCounts {
+        tracker_counts(self.stats())
+    }
+    fn finish(self) -> DriverCounts {
+        tracker_counts(self.stop())
+    }
+}
+
+fn tracker_counts(s: bip_capture::ndi::TrackerStats) -> DriverCounts {
+    DriverCounts {
+        connected: s.connected,
+        frames: s.frames,
+        corrupt: s.corrupt + s.malformed,
+        lost: s.dropped + s.overflow,
+    }
+}
+
+impl Driver for NetSource {
+    fn frames(&self) -> &Receiver<MarkerFrame> {
+        NetSource::frames(self)
+    }
+    fn rate_hz(&self) -> f64 {
+        NetSource::rate_hz(self)
+    }
+    fn counts(&self) -> DriverCounts {
+        net_counts(&self.stats())
+    }
+    fn finish(self) -> DriverCounts {
+        net_counts(&self.stop())
+    }
+}
+
+fn net_counts(s: &bip_capture::net::NetStats) -> DriverCounts {
+    DriverCounts {
+        connected: s.connected,
+        frames: s.frames,
+        corrupt: s.malformed,
+        lost: s.dropped + s.overflow,
+    }
+}
+
+fn forward(driver: impl Driver, tx: Sender<Arrival>, stop: &AtomicBool, counters: &SourceCounters) {
+    let frames = driver.frames().clone();
     let mut last_stats = Instant::now();
-    let mut waiter = super::wait::Waiter::new(tracker.rate_hz());
+    let mut waiter = super::wait::Waiter::new(driver.rate_hz());
     while !stop.load(Ordering::Relaxed) {
         match waiter.next(&frames, Duration::from_millis(50)) {
             Ok(frame) => {
@@ -186,19 +287,41 @@ fn forward_tracker(
         }
         if last_stats.elapsed() > Duration::from_millis(100) {
             last_stats = Instant::now();
-            let s = tracker.stats();
-            counters.connected.store(s.connected, Ordering::Relaxed);
-            counters.frames.store(s.frames, Ordering::Relaxed);
-            counters
-                .corrupt
-                .store(s.corrupt + s.malformed, Ordering::Relaxed);
-            counters
-                .device_dropped
-                .store(s.dropped + s.overflow, Ordering::Relaxed);
+            let c = driver.counts();
+            counters.connected.store(c.connected, Ordering::Relaxed);
+            counters.frames.store(c.frames, Ordering::Relaxed);
+            counters.corrupt.store(c.corrupt, Ordering::Relaxed);
+            counters.device_dropped.store(c.lost, Ordering::Relaxed);
         }
     }
-    let s = tracker.stop();
-    counters.frames.store(s.frames, Ordering::Relaxed);
+    let c = driver.finish();
+    counters.frames.store(c.frames, Ordering::Relaxed);
+    counters.connected.store(false, Ordering::Relaxed);
+}
+
+/// Hands a recording's frames over as their time comes (the replay paces itself).
+fn forward_replay(
+    replay: Replay,
+    tx: Sender<Arrival>,
+    stop: &AtomicBool,
+    counters: &SourceCounters,
+) {
+    counters.connected.store(true, Ordering::Relaxed);
+    for frame in replay {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        counters.frames.fetch_add(1, Ordering::Relaxed);
+        if tx
+            .try_send(Arrival {
+                frame,
+                at: Instant::now(),
+            })
+            .is_err()
+        {
+            counters.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
     counters.connected.store(false, Ordering::Relaxed);
 }
 
