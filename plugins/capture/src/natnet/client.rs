@@ -10,8 +10,8 @@
 use super::packet::{self, FrameInfo, MarkerSetDesc, PacketError, ServerInfo, Target, Version, id};
 use crate::FrameFlags;
 use crate::files::{Axis, Conversion, LabAxes, LengthUnit};
+use crate::net::resolve;
 use crate::net::stream::{Connected, NetSource, NetStats, Sample, Session, StreamConfig};
-use crate::qtm::client::resolve;
 use std::net::{IpAddr, SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 use thiserror::Error;

@@ -11,3 +11,22 @@ pub mod wire;
 pub use faults::NetFaults;
 pub use serve::{EmulatorStats, NetEmulator, Schedule};
 pub use stream::{NetSource, NetStats, StreamConfig};
+
+use std::net::{SocketAddr, ToSocketAddrs};
+
+/// `HOST`, `HOST:PORT` or `IP:PORT` to socket addresses (the default port when none is given).
+pub fn resolve(addr: &str, default_port: u16) -> Result<Vec<SocketAddr>, String> {
+    let with_port = if addr.parse::<SocketAddr>().is_ok() || addr.rsplit_once(':').is_some() {
+        addr.to_string()
+    } else {
+        format!("{addr}:{default_port}")
+    };
+    let found: Vec<SocketAddr> = with_port
+        .to_socket_addrs()
+        .map_err(|e| e.to_string())?
+        .collect();
+    if found.is_empty() {
+        return Err("no address found".into());
+    }
+    Ok(found)
+}

@@ -15,10 +15,11 @@ use super::xml::{XmlError, parse_parameters};
 use crate::FrameFlags;
 use crate::files::{Axis, Conversion, LabAxes, LengthUnit};
 use crate::ndi::labelling::Tracks;
+use crate::net::resolve;
 use crate::net::stream::{Connected, NetSource, NetStats, Sample, Session, StreamConfig};
 use nalgebra::Point3;
 use std::io::Write;
-use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
+use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -95,23 +96,6 @@ pub enum QtmError {
     Framing(#[source] PacketError),
     #[error("QTM sent nothing for {after:?}, not even an answer to a probe")]
     Stalled { after: Duration },
-}
-
-/// `HOST`, `HOST:PORT` or `IP:PORT` to socket addresses (the default port when none is given).
-pub fn resolve(addr: &str, default_port: u16) -> Result<Vec<SocketAddr>, String> {
-    let with_port = if addr.parse::<SocketAddr>().is_ok() || addr.rsplit_once(':').is_some() {
-        addr.to_string()
-    } else {
-        format!("{addr}:{default_port}")
-    };
-    let found: Vec<SocketAddr> = with_port
-        .to_socket_addrs()
-        .map_err(|e| e.to_string())?
-        .collect();
-    if found.is_empty() {
-        return Err("no address found".into());
-    }
-    Ok(found)
 }
 
 /// Connects to QTM at `addr` (`HOST[:PORT]`, port 22223 by default) and starts streaming.
