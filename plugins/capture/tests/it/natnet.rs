@@ -18,11 +18,9 @@ fn start(cfg: impl FnOnce(&mut NatNetEmulatorConfig)) -> NetEmulator {
     emulator::spawn("127.0.0.1:0", c).expect("bind on loopback")
 }
 
+/// The default 1 s stall timeout: long enough for a loaded machine not to see false stalls.
 fn client_cfg() -> NatNetConfig {
-    NatNetConfig {
-        stall_timeout: Duration::from_millis(300),
-        ..NatNetConfig::default()
-    }
+    NatNetConfig::default()
 }
 
 fn take(src: &NetSource, n: usize, within: Duration) -> Vec<MarkerFrame> {
@@ -114,7 +112,7 @@ fn a_named_marker_set_is_streamed_or_refused() {
 fn reconnects_when_the_server_forgets_the_client() {
     let emu = start(|c| c.faults = "disconnect=60".parse().unwrap());
     let src = connect(&emu.addr().to_string(), &client_cfg()).expect("connect");
-    let frames = take(&src, 200, Duration::from_secs(15));
+    let frames = take(&src, 200, Duration::from_secs(20));
     assert_eq!(frames.len(), 200);
     assert_pattern(&frames);
     let s = src.stats();

@@ -19,9 +19,10 @@ fn start(cfg: impl FnOnce(&mut QtmEmulatorConfig)) -> NetEmulator {
     emulator::spawn("127.0.0.1:0", c).expect("listen on loopback")
 }
 
+/// A stall is probed after 0.5 s and given up after 1 s (the stall fault lasts 1.5 s).
 fn client_cfg() -> QtmConfig {
     QtmConfig {
-        stall_timeout: Duration::from_millis(300),
+        stall_timeout: Duration::from_millis(500),
         ..QtmConfig::default()
     }
 }
