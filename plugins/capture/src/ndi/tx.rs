@@ -4,8 +4,10 @@
 //! (2 hex), then `MISSING`, `DISABLED`, `UNOCCUPIED` or a 51-character transform (Q0 Qx Qy Qz
 //! as sign + 5 digits ×1e-4, Tx Ty Tz as sign + 6 digits ×0.01 mm, error sign + 5 digits
 //! ×1e-4), port status (8 hex), frame number (8 hex), `<LF>`. With 0x1000: stray count (2 hex),
-//! out-of-volume flags (one hex digit per 4 markers), 21 characters per marker. System status
-//! (4 hex) last. TX carries no per-tool marker positions (option 0x0008 is BX only).
+//! out-of-volume flags (one hex digit per 4 markers), 21 characters per marker; without 0x0800
+//! the positions of out-of-volume markers are omitted (the count still includes them: ndicapi's
+//! `ndiTXHelper` comment, MITK's `TX1000`). System status (4 hex) last. TX carries no per-tool
+//! marker positions (option 0x0008 is BX only).
 
 use super::bx::{
     HANDLE_DISABLED, HANDLE_MISSING, HANDLE_VALID, HandleData, MAX_MARKERS, Marker,
@@ -77,18 +79,18 @@ impl TrackingData {
         }
         if options & OPT_STRAYS != 0 {
             let n = r.hex(2, "stray count")? as usize;
-            let digits = n.div_ceil(4);
-            let flags = r.take(digits, "out-of-volume flags")?;
+            let flags_at = r.at;
+            let flags = r.take(n.div_ceil(4), "out-of-volume flags")?;
+            let with_oov = options & OPT_NOT_NORMALLY_REPORTED != 0;
             for i in 0..n {
-                // Marker i is bit (4·digits − n + i) counted from the most significant bit.
-                let bit = 4 * digits - n + i;
-                let digit = (flags[bit / 4] as char)
-                    .to_digit(16)
-                    .ok_or(TxError::BadNumber {
-                        at: r.at,
-                        field: "out-of-volume flags",
-                    })?;
-                let out_of_volume = digit & (8 >> (bit % 4)) != 0;
+                let out_of_volume = oov_flag(flags, n, i).ok_or(TxError::BadNumber {
+                    at: flags_at,
+                    field: "out-of-volume flags",
+                })?;
+                if out_of_volume && !with_oov {
+                    // Without 0x0800 the device omits the positions of out-of-volume markers.
+                    continue;
+                }
                 let p = [
                     r.fixed(6, 1e-2, "stray")?,
                     r.fixed(6, 1e-2, "stray")?,
@@ -139,21 +141,28 @@ impl TrackingData {
         }
         if options & OPT_STRAYS != 0 {
             let with_oov = options & OPT_NOT_NORMALLY_REPORTED != 0;
-            let keep = |m: &&Marker| m.pos.is_some() && (with_oov || !m.out_of_volume);
-            let n = self.strays.iter().filter(keep).take(MAX_MARKERS).count();
+            // TX cannot say "missing" for a stray: only markers with a position are reported.
+            let seen = || {
+                self.strays
+                    .iter()
+                    .filter(|m| m.pos.is_some())
+                    .take(MAX_MARKERS)
+            };
+            let n = seen().count();
             push_hex(out, n as u32, 2);
             let digits = n.div_ceil(4);
-            let mut flags = 0u32;
-            for (i, m) in self.strays.iter().filter(keep).take(n).enumerate() {
+            let flags_at = out.len();
+            out.resize(flags_at + digits, 0);
+            for (i, m) in seen().enumerate() {
                 if m.out_of_volume {
-                    flags |= 1 << (n - 1 - i);
+                    let bit = 4 * digits - n + i;
+                    out[flags_at + bit / 4] |= 8 >> (bit % 4);
                 }
             }
-            // More than 32 strays: flags beyond the first 32 are reported as in volume.
-            for d in (0..digits).rev() {
-                push_hex(out, (flags.checked_shr(4 * d as u32).unwrap_or(0)) & 0xF, 1);
+            for d in &mut out[flags_at..] {
+                *d = HEX[usize::from(*d)];
             }
-            for m in self.strays.iter().filter(keep).take(n) {
+            for m in seen().filter(|m| with_oov || !m.out_of_volume) {
                 for v in m.pos.unwrap_or_default() {
                     push_fixed(out, v, 6, 1e-2);
                 }
@@ -161,6 +170,17 @@ impl TrackingData {
         }
         push_hex(out, u32::from(self.system_status), 4);
     }
+}
+
+const HEX: &[u8; 16] = b"0123456789ABCDEF";
+
+/// Whether stray `i` of `n` is flagged out of volume: the flags are hex digits read most
+/// significant bit first, padding bits in front, so marker `i` is bit `4·digits − n + i` from
+/// the most significant (sawNDITracker's reading; `None` for a digit that is not hex).
+fn oov_flag(flags: &[u8], n: usize, i: usize) -> Option<bool> {
+    let bit = 4 * flags.len() - n + i;
+    let digit = (flags[bit / 4] as char).to_digit(16)?;
+    Some(digit & (8 >> (bit % 4)) != 0)
 }
 
 /// Sign and `digits` decimal digits of `v / unit`, clamped to the field's range.

@@ -1,6 +1,7 @@
 //! Integration tests of bip_capture: one binary, one module per area.
 mod files;
 mod natnet;
+mod ndi_golden;
 mod net_fuzz;
 mod plates;
 mod qtm;
