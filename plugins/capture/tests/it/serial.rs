@@ -286,8 +286,8 @@ fn zero_lost_frames_at_full_rate_on_a_paced_line() {
     assert_matches_feed(&got, &feed);
 }
 
-/// An independent host: PyPI `ndicapi` (module `ndicapy`) drives the emulator from another
-/// process over the pty and reads BX and TX replies. Skipped (with the reason printed) when
+/// An independent host: PyPI `ndicapi` (module `ndicapy`) probes the emulator (paced, as at its
+/// defaults) and drives it from another process over the pty, reading BX and TX replies. Skipped (with the reason printed) when
 /// python3 or ndicapy is missing, a failure under `BIPMIRROR_STRICT=1` (CI installs it with
 /// `pip install ndicapi`).
 #[test]
@@ -317,7 +317,10 @@ fn ndicapi_from_pypi_reads_the_emulator() {
         true,
     )));
     cfg.device.markers = MarkerMode::Stray;
-    cfg.pace_bytes = false;
+    // The emulator at its defaults, paced to the line as `bipmirror emulate --pty` is: ndicapy's
+    // probe reads the 130-byte `VER` reply at 9600 baud with a 0.1 s timeout, which a reply
+    // written whole after its line time (135 ms) missed.
+    assert!(cfg.pace_bytes);
     let (path, emu) = Emulator::spawn_pty(cfg).expect("pty");
     let script = crate::package_dir().join("tests/ndicapi/read_emulator.py");
     let out = std::process::Command::new("python3")

@@ -229,27 +229,43 @@ fn open_pty(link: Option<&PathBuf>) -> Result<(TTYPort, TTYPort, PathBuf), Emula
     Ok((master, slave, path))
 }
 
-/// Software pacing of the line: a reply is delivered when its last bit would have arrived.
+/// Software pacing of the line: each byte is delivered when its last bit would have arrived.
+///
+/// A reply goes out in pieces of at most [`PIECE_TIME`] of line time, as a UART hands bytes
+/// over while they arrive: a host waiting for the *first* byte of a long reply gets it after
+/// one piece, not after the whole reply (ndicapi's probe reads `VER` at 9600 baud with a 0.1 s
+/// timeout, and the 130-byte reply takes 135 ms on the wire).
 struct Pacer {
     on: bool,
     baud: u32,
     free_at: Instant,
 }
 
+/// Longest line time written at once when pacing (4 bytes at 9600 baud, a whole BX reply at
+/// 1 228 739 baud).
+const PIECE_TIME: f64 = 0.005;
+
 impl Pacer {
     fn send(&mut self, port: &mut dyn SerialPort, bytes: &[u8]) {
         if bytes.is_empty() {
             return;
         }
-        if self.on {
-            let now = Instant::now();
-            let busy =
-                Duration::from_secs_f64(bytes.len() as f64 * 10.0 / f64::from(self.baud.max(1)));
-            self.free_at = self.free_at.max(now) + busy;
-            std::thread::sleep(self.free_at.saturating_duration_since(now));
+        if !self.on {
+            // A device does not care whether anyone listens: a full pty buffer drops the reply.
+            let _ = port.write_all(bytes);
+            return;
         }
-        // A device does not care whether anyone listens: a full pty buffer drops the reply.
-        let _ = port.write_all(bytes);
+        let per_byte = 10.0 / f64::from(self.baud.max(1));
+        let piece = ((PIECE_TIME / per_byte) as usize).max(1);
+        for part in bytes.chunks(piece) {
+            let now = Instant::now();
+            self.free_at =
+                self.free_at.max(now) + Duration::from_secs_f64(part.len() as f64 * per_byte);
+            std::thread::sleep(self.free_at.saturating_duration_since(now));
+            if port.write_all(part).is_err() {
+                return;
+            }
+        }
     }
 }
 
