@@ -3,7 +3,7 @@
 
 use super::CliResult;
 use bip_capture::ndi::emulator::{
-    Delivery, EmulatorConfig, Faults, FrameFeed, IterFeed, MarkerMode, VecFeed,
+    Delivery, EmulatorConfig, Faults, FrameFeed, IterFeed, MarkerMode, PaddedFeed, VecFeed,
 };
 use bip_capture::ndi::{DriverConfig, Emulator, LabelMode, ResetOp, Tracker};
 use bip_capture::recorder::Recorder;
@@ -25,6 +25,10 @@ pub struct EmulateArgs {
     /// Frame rate of the synthetic subject (Hz).
     #[arg(long, default_value_t = 600.0)]
     rate: f64,
+    /// Pad every frame to this many markers (a full lab set, e.g. 40): extra labels `X01`...
+    /// ride 3 cm beside the subject's markers.
+    #[arg(long)]
+    markers_total: Option<usize>,
     /// Serve a new pseudo-terminal; the first line printed is the device path (the default).
     #[arg(long, conflicts_with_all = ["port", "qtm", "natnet"])]
     pty: bool,
@@ -97,6 +101,18 @@ pub struct RecordArgs {
 }
 
 fn feed(a: &EmulateArgs) -> Result<Box<dyn FrameFeed>, Box<dyn std::error::Error>> {
+    let feed = unpadded_feed(a)?;
+    let Some(total) = a.markers_total else {
+        return Ok(feed);
+    };
+    let own = feed.labels().len();
+    match PaddedFeed::new(feed, total) {
+        Some(padded) => Ok(Box::new(padded)),
+        None => Err(format!("--markers-total {total} is below the feed's {own} markers").into()),
+    }
+}
+
+fn unpadded_feed(a: &EmulateArgs) -> Result<Box<dyn FrameFeed>, Box<dyn std::error::Error>> {
     if let Some(path) = &a.recording {
         let rec = bip_capture::files::read(path, &bip_capture::files::ReadOptions::default())?;
         if rec.frames.is_empty() {

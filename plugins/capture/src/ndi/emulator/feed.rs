@@ -141,3 +141,56 @@ impl FrameFeed for PatternFeed {
         Some(self.frame(self.next - 1))
     }
 }
+
+/// A feed padded to `total` markers, as many as a full lab marker set carries (e.g. 40): the
+/// extra markers (labels `X01`...) ride on the feed's markers in turn, 3 cm apart along the
+/// lab's lateral axis (Z) for each round, and are hidden with them. Their motion is the
+/// subject's, so labelling, transport and the solver's input see a realistic stream; a marker
+/// set that does not name them ignores them.
+pub struct PaddedFeed {
+    inner: Box<dyn FrameFeed>,
+    labels: Arc<[String]>,
+}
+
+impl PaddedFeed {
+    /// `inner` padded to `total` markers; `None` when `total` is below its own count (or the
+    /// feed has no marker to ride on).
+    pub fn new(inner: Box<dyn FrameFeed>, total: usize) -> Option<Self> {
+        let own = inner.labels();
+        if total < own.len() || own.is_empty() {
+            return None;
+        }
+        let labels: Arc<[String]> = own
+            .iter()
+            .cloned()
+            .chain((1..=total - own.len()).map(|j| format!("X{j:02}")))
+            .collect::<Vec<_>>()
+            .into();
+        Some(PaddedFeed { inner, labels })
+    }
+}
+
+impl FrameFeed for PaddedFeed {
+    fn labels(&self) -> Arc<[String]> {
+        self.labels.clone()
+    }
+    fn rate_hz(&self) -> f64 {
+        self.inner.rate_hz()
+    }
+    fn next_frame(&mut self) -> Option<MarkerFrame> {
+        let mut f = self.inner.next_frame()?;
+        let own = f.markers.len();
+        if own == 0 {
+            return Some(f);
+        }
+        f.markers.reserve_exact(self.labels.len() - own);
+        for j in 0..self.labels.len() - own {
+            let round = (j / own + 1) as f64;
+            let base = f.markers[j % own];
+            f.markers
+                .push(base.map(|p| p + nalgebra::Vector3::new(0.0, 0.0, 0.03 * round)));
+        }
+        f.labels = self.labels.clone();
+        Some(f)
+    }
+}

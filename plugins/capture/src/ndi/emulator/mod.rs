@@ -17,7 +17,7 @@ pub mod feed;
 
 pub use device::{Delivery, DeviceConfig, DeviceStats, MarkerMode};
 pub use faults::Faults;
-pub use feed::{FrameFeed, IterFeed, PatternFeed, VecFeed};
+pub use feed::{FrameFeed, IterFeed, PaddedFeed, PatternFeed, VecFeed};
 
 use device::{After, Device};
 use serialport::{SerialPort, TTYPort};
