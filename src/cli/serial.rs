@@ -51,7 +51,7 @@ pub struct EmulateArgs {
     /// Keep this symbolic link pointing at the current pty (survives hang-up faults).
     #[arg(long)]
     link: Option<PathBuf>,
-    /// Faults to inject, e.g. `garbage=50,bad-crc=70,cut=90,error=110,ghost=20,swap=200,gap=300,silence=500:800,hangup=1000`;
+    /// Faults to inject, e.g. `garbage=50,bad-crc=70,cut=90,error=110,ghost=20,swap=200,shuffle=1,drop=40:300,gap=300,silence=500:800,hangup=1000`;
     /// with --qtm or --natnet: `malformed=50,garbage=400,stall=300:800,disconnect=1000`.
     #[arg(long, default_value = "")]
     faults: String,

@@ -187,19 +187,52 @@ pub fn label_by_prediction(
     Labeller::default().label(predicted, stray, gate_m, assignment)
 }
 
-/// Frames a prediction stays valid after its marker was last seen.
+/// Frames a lost label's held position stays a prediction when none of its anchors is seen.
 const MAX_AGE: u32 = 120;
+
+/// Labels whose motion carries a lost label's estimated position.
+const ANCHORS: usize = 3;
+
+/// Frames over which a difference of velocity counts as distance when anchors are chosen: a
+/// marker of the other leg, passing close by in the opposite direction, is "far".
+const ANCHOR_HORIZON: f64 = 50.0;
+
+/// An anchor is kept only within this factor of the best one's (squared) distance.
+const ANCHOR_SPREAD: f64 = 4.0;
 
 /// Constant-velocity tracks of a stream's labels, used to label the next frame's unlabelled
 /// markers: the history of each label, its prediction, and the [`Labeller`] workspace (sized
 /// once: labelling a frame allocates nothing).
+///
+/// Labels seen in the previous frame are predicted at constant velocity and assigned first,
+/// within the gate. A lost label is dead-reckoned: from where it was last seen, its estimated
+/// position moves each frame by the mean displacement of its anchors, the (up to three) labels
+/// seen in consecutive frames nearest to it in position and velocity (distance plus
+/// [`ANCHOR_HORIZON`] frames of relative motion, so the other leg passing by is not one),
+/// chosen again every frame, so an anchor lost in turn is replaced by the nearest label seen. It is re-acquired
+/// after the tracked labels are served, among the candidates left over that are not within the
+/// gate of a tracked prediction, within [`Tracks::reacquire_factor`] × the gate. With no anchor
+/// at all the last position is held for [`MAX_AGE`] frames. So a marker hidden for longer than
+/// any hold comes back with its label as long as markers near it are tracked.
 pub struct Tracks {
     prev: Vec<Option<Point3<f64>>>,
     prev2: Vec<Option<Point3<f64>>>,
     age: Vec<u32>,
+    /// Dead-reckoned position (at the last observed frame) and velocity of each lost label.
+    reckoned: Vec<Option<(Point3<f64>, nalgebra::Vector3<f64>)>>,
+    anchors: Vec<[Option<usize>; ANCHORS]>,
+    /// This frame's displacement of each label seen in this and the previous frame.
+    moved: Vec<Option<nalgebra::Vector3<f64>>>,
     predicted: Vec<Option<Point3<f64>>>,
+    lost_predicted: Vec<Option<Point3<f64>>>,
     assignment: Vec<Option<usize>>,
+    lost_assignment: Vec<Option<usize>>,
+    /// Candidates offered for re-acquisition, and their index among all candidates.
+    rest: Vec<Point3<f64>>,
+    rest_index: Vec<usize>,
     labeller: Box<Labeller>,
+    /// Re-acquisition gate of a lost label, as a multiple of the tracking gate.
+    pub reacquire_factor: f64,
 }
 
 impl Tracks {
@@ -209,10 +242,58 @@ impl Tracks {
             prev: vec![None; n],
             prev2: vec![None; n],
             age: vec![MAX_AGE + 1; n],
+            reckoned: vec![None; n],
+            anchors: vec![[None; ANCHORS]; n],
+            moved: vec![None; n],
             predicted: vec![None; n],
+            lost_predicted: vec![None; n],
             assignment: vec![None; n],
+            lost_assignment: vec![None; n],
+            rest: Vec::with_capacity(2 * MAX_LABELS),
+            rest_index: Vec::with_capacity(2 * MAX_LABELS),
             labeller: Box::default(),
+            reacquire_factor: 4.0,
         }
+    }
+
+    /// Where lost label `i` should be in the frame about to be labelled.
+    fn lost_prediction(&self, i: usize) -> Option<Point3<f64>> {
+        let (at, v) = self.reckoned[i]?;
+        let anchored = self.anchors[i].iter().any(Option::is_some);
+        (anchored || self.age[i] <= MAX_AGE).then_some(at + v)
+    }
+
+    /// Chooses the anchors of lost label `i` (reckoned at `at` with velocity `v`) among the
+    /// labels that moved this frame: the nearest in position and velocity, within
+    /// [`ANCHOR_SPREAD`] of the best.
+    fn choose_anchors(&mut self, i: usize, at: Point3<f64>, v: nalgebra::Vector3<f64>) {
+        let mut best: [Option<(usize, f64)>; ANCHORS] = [None; ANCHORS];
+        for j in (0..self.prev.len()).filter(|&j| j != i) {
+            let (Some(q), Some(d)) = (self.prev[j], self.moved[j]) else {
+                continue;
+            };
+            let cost = (q - at).norm_squared() + (ANCHOR_HORIZON * (d - v)).norm_squared();
+            // Insertion into the short list sorted by cost.
+            let mut item = Some((j, cost));
+            for slot in &mut best {
+                match (*slot, item) {
+                    (None, _) => {
+                        *slot = item;
+                        break;
+                    }
+                    (Some(s), Some(it)) if it.1 < s.1 => {
+                        *slot = item;
+                        item = Some(s);
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let floor = best[0].map_or(0.0, |b| b.1.max(1e-8));
+        self.anchors[i] = best.map(|b| {
+            b.filter(|&(_, c)| c <= ANCHOR_SPREAD * floor)
+                .map(|(j, _)| j)
+        });
     }
 
     /// Labels `candidates` into `out` (one slot per label). Without any prediction (the
@@ -225,13 +306,14 @@ impl Tracks {
         out: &mut [Option<Point3<f64>>],
     ) -> Option<LabelCounts> {
         for i in 0..self.predicted.len() {
-            self.predicted[i] = match (self.prev[i], self.prev2[i], self.age[i]) {
-                (_, _, a) if a > MAX_AGE => None,
-                (Some(p), Some(q), 0) => Some(p + (p - q)),
-                (p, _, _) => p,
+            (self.predicted[i], self.lost_predicted[i]) = match (self.prev[i], self.prev2[i]) {
+                _ if self.age[i] > 0 => (None, self.lost_prediction(i)),
+                (Some(p), Some(q)) => (Some(p + (p - q)), None),
+                (p, _) => (p, None),
             };
         }
-        if self.predicted.iter().all(Option::is_none) {
+        let lost = self.lost_predicted.iter().any(Option::is_some);
+        if !lost && self.predicted.iter().all(Option::is_none) {
             if candidates.len() == out.len() {
                 for (slot, p) in out.iter_mut().zip(candidates) {
                     *slot = Some(*p);
@@ -239,9 +321,44 @@ impl Tracks {
             }
             return None;
         }
-        let counts = self
-            .labeller
-            .label(&self.predicted, candidates, gate_m, &mut self.assignment);
+        let mut counts =
+            self.labeller
+                .label(&self.predicted, candidates, gate_m, &mut self.assignment);
+        if lost {
+            // Candidates neither taken nor within the gate of a tracked label (those may be
+            // the tracked markers of an ambiguous swap) are offered to the lost labels.
+            self.rest.clear();
+            self.rest_index.clear();
+            let gate2 = gate_m * gate_m;
+            for (c, p) in candidates.iter().enumerate().take(2 * MAX_LABELS) {
+                let taken = self.assignment.contains(&Some(c));
+                let near = self
+                    .predicted
+                    .iter()
+                    .flatten()
+                    .any(|q| (p - q).norm_squared() <= gate2);
+                if !taken && !near {
+                    self.rest.push(*p);
+                    self.rest_index.push(c);
+                }
+            }
+            let again = self.labeller.label(
+                &self.lost_predicted,
+                &self.rest,
+                gate_m * self.reacquire_factor,
+                &mut self.lost_assignment,
+            );
+            for (a, b) in self.assignment.iter_mut().zip(&self.lost_assignment) {
+                if let Some(r) = *b {
+                    *a = Some(self.rest_index[r]);
+                }
+            }
+            counts.assigned += again.assigned;
+            counts.swaps_rejected += again.swaps_rejected;
+            counts.ghosts = counts
+                .ghosts
+                .saturating_sub(again.assigned + again.swaps_rejected);
+        }
         for (slot, a) in out.iter_mut().zip(&self.assignment) {
             if let Some(c) = *a {
                 *slot = Some(candidates[c]);
@@ -255,8 +372,45 @@ impl Tracks {
         &self.assignment
     }
 
-    /// Records a frame's final markers (one per label) as the tracks' history.
+    /// Records a frame's final markers (one per label) as the tracks' history, and moves
+    /// the lost labels' estimates with their anchors.
     pub fn observe(&mut self, markers: &[Option<Point3<f64>>]) {
+        let n = self.prev.len().min(markers.len());
+        for j in 0..n {
+            self.moved[j] = match (markers[j], self.prev[j], self.age[j]) {
+                (Some(now), Some(before), 0) => Some(now - before),
+                _ => None,
+            };
+        }
+        for i in 0..n {
+            if markers[i].is_some() {
+                self.reckoned[i] = None;
+                self.anchors[i] = [None; ANCHORS];
+                continue;
+            }
+            let start = match (self.age[i], self.prev[i], self.reckoned[i]) {
+                (0, Some(p), _) => {
+                    let v = self.prev2[i].map(|q| p - q).unwrap_or_default();
+                    Some((p, v))
+                }
+                (_, _, r) => r,
+            };
+            let Some((at, v)) = start else { continue };
+            self.choose_anchors(i, at, v);
+            let (mut shift, mut count) = (nalgebra::Vector3::zeros(), 0.0);
+            for &j in self.anchors[i].iter().flatten() {
+                if let Some(d) = self.moved[j] {
+                    shift += d;
+                    count += 1.0;
+                }
+            }
+            self.reckoned[i] = Some(if count > 0.0 {
+                let v = shift / count;
+                (at + v, v)
+            } else {
+                (at, nalgebra::Vector3::zeros())
+            });
+        }
         for (i, m) in markers.iter().enumerate().take(self.prev.len()) {
             match m {
                 Some(p) => {
@@ -333,6 +487,62 @@ mod tests {
             assert_eq!(a[i], Some(k));
         }
         assert_eq!((c.assigned, c.ghosts), (19, 0));
+    }
+
+    /// Two "legs" of three markers each pass each other in opposite directions, 15 mm apart
+    /// (half the gate), their markers given in a new random order every frame, while the
+    /// ankle of one leg is hidden for 200 frames around the crossing (longer than a held
+    /// position lasts): no label is ever given another marker, and the ankle is re-acquired as
+    /// soon as it is seen again, its anchors being its own leg's markers (same velocity), not
+    /// the other leg's (closer, opposite velocity).
+    #[test]
+    fn crossing_legs_and_a_long_loss_keep_their_labels() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let truth = |k: usize, i: usize| {
+            let (leg, m) = (i / 3, i % 3);
+            let x = if leg == 0 {
+                -0.6 + 0.002 * k as f64
+            } else {
+                0.6 - 0.002 * k as f64
+            };
+            p(x, 0.015 * leg as f64, 0.10 + 0.05 * m as f64)
+        };
+        let hidden = |k: usize, i: usize| i == 0 && (200..400).contains(&k);
+        let mut tracks = Tracks::new(6);
+        let mut out = [None; 6];
+        let mut cand = Vec::with_capacity(6);
+        let mut truth_of = Vec::with_capacity(6);
+        for k in 0..600 {
+            cand.clear();
+            truth_of.clear();
+            for i in (0..6).filter(|&i| !hidden(k, i)) {
+                cand.push(
+                    truth(k, i) + nalgebra::Vector3::new(0.0, 0.0005 * rng.random::<f64>(), 0.0),
+                );
+                truth_of.push(i);
+            }
+            // The first frame gives the order (nothing predicts yet); every later one is shuffled.
+            for i in (1..cand.len()).rev().filter(|_| k > 0) {
+                let j = rng.random_range(0..=i);
+                cand.swap(i, j);
+                truth_of.swap(i, j);
+            }
+            out.fill(None);
+            tracks.label(&cand, 0.03, &mut out);
+            for (label, slot) in out.iter().enumerate() {
+                if let Some(q) = slot {
+                    let c = cand.iter().position(|c| c == q).unwrap();
+                    assert_eq!(
+                        truth_of[c], label,
+                        "frame {k}: label {label} got another marker"
+                    );
+                } else {
+                    assert!(hidden(k, label), "frame {k}: label {label} not labelled");
+                }
+            }
+            tracks.observe(&out);
+        }
     }
 
     #[test]

@@ -185,6 +185,87 @@ fn swapped_tool_markers_are_relabelled_by_prediction() {
     assert!(s.identity_swaps >= 40, "{s:?}");
 }
 
+/// The walking subject's markers as strays, in a new order every second reply (the first gives
+/// the order), one marker after another lost for 300 frames every 400 frames (longer than a
+/// held position lasts, 120 frames), over 5 s of walking (about five strides: the legs pass
+/// each other ten times). No label ever receives another marker, and a lost marker is labelled
+/// again within 2 frames of being seen again. (Losses that overlap along a leg, toe then ankle
+/// then knee, are not covered: the dead reckoning then drifts; see docs/protocol.md.)
+#[test]
+#[ignore = "fails (issue 11, open): where the feet pass, toe markers T02 and T12 are withdrawn as an ambiguous swap and stay unlabelled"]
+fn labelling_survives_shuffled_strays_and_markers_lost_for_long() {
+    use bip_capture::ndi::emulator::IterFeed;
+    use bip_capture::synthetic::{Subject, SubjectConfig};
+    const EVERY: u64 = 400;
+    const FOR: u64 = 300;
+    let subject = || Subject::new(bip_model::Model::bip2000(), SubjectConfig::default()).unwrap();
+    let mut truth = subject();
+    let feed = subject();
+    let (labels, rate) = (feed.labels(), feed.rate_hz());
+    let n = labels.len();
+    let mut cfg = EmulatorConfig::new(Box::new(IterFeed::new(labels, rate, feed)));
+    cfg.pace_bytes = false;
+    cfg.device.markers = MarkerMode::Stray;
+    cfg.device.delivery = Delivery::FreeRun;
+    cfg.device.faults = format!("shuffle=2,drop={EVERY}:{FOR}").parse().unwrap();
+    let (path, emu) = Emulator::spawn_pty(cfg).expect("pty");
+    let tracker = Tracker::connect(
+        &path.to_string_lossy(),
+        &DriverConfig {
+            label_mode: LabelMode::Prediction { gate_m: 0.03 },
+            ..driver(&emu)
+        },
+    )
+    .expect("connect");
+    let got = take(&tracker, 3000, Duration::from_secs(60));
+    let s = tracker.stop();
+    assert_eq!(got.len(), 3000, "{s:?}");
+    // Free-running delivery: data reply r (from 1) carries feed frame r - 1, and the m-th drop
+    // (at reply m·EVERY) hides marker (m - 1) mod n for FOR frames.
+    let hidden = |k: u64, i: usize| {
+        (1..=(k + 1) / EVERY).any(|m| {
+            let from = m * EVERY - 1;
+            (m - 1) as usize % n == i && (from..from + FOR).contains(&k)
+        })
+    };
+    let (mut lost_frames, mut longest_wait, mut late) = (0usize, 0u64, 0usize);
+    for f in &got {
+        let k = f.frame_no;
+        let want = truth.frame(k);
+        for (i, (a, b)) in f.markers.iter().zip(&want.markers).enumerate() {
+            let b = b.expect("the subject hides nothing");
+            match a {
+                Some(a) => assert!(
+                    (a - b).norm() < 1e-5,
+                    "frame {k}: label {} holds another marker ({a} vs {b})",
+                    want.labels[i]
+                ),
+                None if hidden(k, i) => lost_frames += 1,
+                None => {
+                    let wait = (1..=k).find(|&d| hidden(k - d, i)).unwrap_or(u64::MAX);
+                    longest_wait = longest_wait.max(wait);
+                    late += usize::from(wait > 2);
+                    if wait > 2 {
+                        eprintln!(
+                            "frame {k}: {} not labelled, seen again {wait} frames ago",
+                            want.labels[i]
+                        );
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("hidden slots {lost_frames}, longest wait after re-appearing {longest_wait} frames");
+    assert!(
+        lost_frames >= 7 * FOR as usize,
+        "{lost_frames} hidden slots"
+    );
+    assert_eq!(
+        late, 0,
+        "slots not labelled 2 frames after the marker came back"
+    );
+}
+
 #[test]
 fn text_fallback_when_bx_is_unknown() {
     let (path, emu, feed) = emulator(

@@ -110,6 +110,14 @@ pub fn comm_baud(digit: u8) -> Option<u32> {
     })
 }
 
+/// Which per-reply faults are due for the reply being built.
+#[derive(Clone, Copy)]
+struct Due {
+    swap: bool,
+    ghost: bool,
+    shuffle: bool,
+}
+
 /// The emulated tracker.
 pub struct Device {
     cfg: DeviceConfig,
@@ -128,6 +136,9 @@ pub struct Device {
     queue: VecDeque<(u64, MarkerFrame)>,
     data: TrackingData,
     body: Vec<u8>,
+    /// Feed frame until which each marker is hidden by a `drop` fault.
+    hidden_until: Vec<u64>,
+    next_drop: usize,
     rng: ChaCha8Rng,
     pub out: Vec<u8>,
     pub stats: DeviceStats,
@@ -154,6 +165,8 @@ impl Device {
             queue: VecDeque::new(),
             data: TrackingData::with_capacity(2, n + 2),
             body: Vec::with_capacity(64 + 12 * (n + 2)),
+            hidden_until: vec![0; n],
+            next_drop: 0,
             rng,
             out: Vec::with_capacity(256 + 21 * (n + 2)),
             stats: DeviceStats::default(),
@@ -424,7 +437,15 @@ impl Device {
         let (k, frame) = self.frame_for_reply();
         self.last_sent = Some(k);
         let frame_no = self.cfg.first_frame.wrapping_add(k as u32);
-        self.fill_data(&frame, frame_no, due(f.swap, n), due(f.ghost, n));
+        if due(f.drop, n) {
+            self.drop_marker(&frame, k, f.drop_for);
+        }
+        let due_now = Due {
+            swap: due(f.swap, n),
+            ghost: due(f.ghost, n),
+            shuffle: due(f.shuffle, n),
+        };
+        self.fill_data(&frame, k, frame_no, due_now);
         if due(f.garbage, n) {
             self.stats.faults += 1;
             let len = self.rng.random_range(3..40);
@@ -471,8 +492,28 @@ impl Device {
         After::Nothing
     }
 
-    /// Converts a frame (m, model axes) into device data (mm) on handle 1.
-    fn fill_data(&mut self, frame: &MarkerFrame, frame_no: u32, swap: bool, ghost: bool) {
+    /// Hides the next marker in turn (by label index) visible in feed frame `k`, for frames
+    /// `k..k + frames`: deterministic, so a test knows which marker is hidden when.
+    fn drop_marker(&mut self, frame: &MarkerFrame, k: u64, frames: u32) {
+        let n = frame.markers.len().min(self.hidden_until.len());
+        for step in 0..n {
+            let i = (self.next_drop + step) % n;
+            if frame.markers[i].is_some() && self.hidden_until[i] <= k {
+                self.hidden_until[i] = k + u64::from(frames);
+                self.next_drop = i + 1;
+                self.stats.faults += 1;
+                return;
+            }
+        }
+    }
+
+    /// Converts feed frame `k` (m, model axes) into device data (mm) on handle 1.
+    fn fill_data(&mut self, frame: &MarkerFrame, k: u64, frame_no: u32, due: Due) {
+        let Due {
+            swap,
+            ghost,
+            shuffle,
+        } = due;
         let port_status = self.port_status();
         let d = &mut self.data;
         d.clear();
@@ -483,8 +524,12 @@ impl Device {
                 (p.z * 1000.0) as f32,
             ]
         };
-        let markers = frame.markers.iter().map(|m| Marker {
-            pos: m.as_ref().map(to_mm),
+        let hidden = &self.hidden_until;
+        let markers = frame.markers.iter().enumerate().map(|(i, m)| Marker {
+            pos: m
+                .as_ref()
+                .filter(|_| hidden.get(i).is_none_or(|&until| until <= k))
+                .map(to_mm),
             out_of_volume: false,
         });
         match self.cfg.markers {
@@ -498,6 +543,13 @@ impl Device {
         if swap && list.len() >= 2 {
             let i = self.rng.random_range(0..list.len() - 1);
             list.swap(i, i + 1);
+            self.stats.faults += 1;
+        }
+        if shuffle && list.len() >= 2 {
+            // Fisher-Yates, in place.
+            for i in (1..list.len()).rev() {
+                list.swap(i, self.rng.random_range(0..=i));
+            }
             self.stats.faults += 1;
         }
         let (mut c, mut count) = ([0f64; 3], 0usize);

@@ -1,9 +1,11 @@
 //! Faults the emulator injects on request, deterministically (every N-th reply or frame).
 //!
 //! Written as `name=N` pairs separated by commas, e.g.
-//! `garbage=50,bad-crc=70,cut=90,error=110,ghost=20,swap=200,gap=300,silence=500:800,hangup=1000`.
-//! `silence=N:MS` stays silent for MS milliseconds every N replies; `hangup=N` closes the line
-//! once, after N data replies (a pty emulator then offers a new one at the same link path).
+//! `garbage=50,bad-crc=70,cut=90,error=110,ghost=20,swap=200,shuffle=1,drop=40:300,gap=300,
+//! silence=500:800,hangup=1000`. `silence=N:MS` stays silent for MS milliseconds every N
+//! replies; `drop=N:F` hides one visible marker (the next by label index, in turn) for F frames
+//! every N replies (the device loses it, then re-acquires it; F = 60 without `:F`); `hangup=N`
+//! closes the line once, after N data replies (a pty emulator then offers a new one at the same link path).
 
 use std::str::FromStr;
 use std::time::Duration;
@@ -24,6 +26,11 @@ pub struct Faults {
     pub ghost: u32,
     /// Two markers exchanged.
     pub swap: u32,
+    /// The whole marker list in a random order (strays carry no order on a real tracker).
+    pub shuffle: u32,
+    /// One visible marker hidden for `drop_for` frames (lost, then re-acquired).
+    pub drop: u32,
+    pub drop_for: u32,
     /// One device frame skipped (a frame-number gap).
     pub gap: u32,
     /// Silence of the given length every N replies.
@@ -36,7 +43,7 @@ pub struct Faults {
 #[derive(Debug, Error, PartialEq, Eq)]
 pub enum FaultsError {
     #[error(
-        "fault {item:?} is not `name=N` (names: garbage, bad-crc, cut, error, ghost, swap, gap, silence=N:MS, hangup)"
+        "fault {item:?} is not `name=N` (names: garbage, bad-crc, cut, error, ghost, swap, shuffle, drop=N:FRAMES, gap, silence=N:MS, hangup)"
     )]
     Syntax { item: String },
 }
@@ -62,6 +69,12 @@ impl FromStr for Faults {
                 "error" => &mut f.error,
                 "ghost" => &mut f.ghost,
                 "swap" => &mut f.swap,
+                "shuffle" => &mut f.shuffle,
+                "drop" => {
+                    let frames = ms.unwrap_or(60);
+                    f.drop_for = u32::try_from(frames).map_err(|_| bad())?;
+                    &mut f.drop
+                }
                 "gap" => &mut f.gap,
                 "silence" => {
                     f.silence_for = Duration::from_millis(ms.unwrap_or(500));
@@ -70,7 +83,7 @@ impl FromStr for Faults {
                 "hangup" => &mut f.hangup,
                 _ => return Err(bad()),
             };
-            if ms.is_some() && name != "silence" {
+            if ms.is_some() && !matches!(name, "silence" | "drop") {
                 return Err(bad());
             }
             *slot = n;
@@ -98,6 +111,9 @@ mod tests {
             (5, 7, 100, 1000)
         );
         assert_eq!(f.silence_for, Duration::from_millis(250));
+        let f: Faults = "shuffle=1,drop=40:300".parse().unwrap();
+        assert_eq!((f.shuffle, f.drop, f.drop_for), (1, 40, 300));
+        assert_eq!("drop=7".parse::<Faults>().map(|f| f.drop_for), Ok(60));
         assert!("garbage".parse::<Faults>().is_err());
         assert!("nonsense=3".parse::<Faults>().is_err());
         assert!("cut=3:4".parse::<Faults>().is_err());
