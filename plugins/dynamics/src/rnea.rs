@@ -18,9 +18,10 @@
 //!
 //! Inertias: the model file holds them about the frame origin (reference §1.4); the inertia about
 //! the centre of mass of the light solids 8, 15, 21, 22 comes out slightly indefinite from the
-//! source's 0.01 kg·m² rounding, so it is made positive by [`bip_model::urdf::positive_inertia`]
-//! (principal moments raised to 1e-4 kg·m²): the same tensors as the exported URDF, so the
-//! Pinocchio oracle sees the same robot.
+//! source's 0.01 kg·m² rounding, so it is made physically realizable by
+//! [`bip_model::urdf::positive_inertia`] (principal moments raised to 1e-4 kg·m², none larger
+//! than the sum of the other two): the same tensors as the exported URDF and MJCF, so the
+//! Pinocchio and MuJoCo oracles see the same robot.
 
 use bip_model::{Data, Joint, Model, Q};
 use nalgebra::{Matrix3, SMatrix, Vector3};

@@ -10,7 +10,7 @@
 //! frame gets a hinge (slide) on its z axis with the model's sign, so a joint value is the
 //! model's q, named as in the URDF (`q4_r_hip_sagittal`). Joint stops are not written (the
 //! simulation has none). Masses, centres of mass and inertias are those of the URDF (inertias
-//! about the centre of mass, made positive by [`crate::urdf::positive_inertia`]); each actuated
+//! about the centre of mass, made realizable by [`crate::urdf::positive_inertia`]); each actuated
 //! joint gets its armature ([`crate::actuators::armature`]) and no damping. The feet are the boxes
 //! of [`crate::feet`]; they collide with the ground only (contype/conaffinity), with friction
 //! `mu`. Tags are sites named `T01` … .

@@ -8,8 +8,8 @@
 //! of three prismatic and three revolute joints through massless links (no `floating` joint),
 //! so all 21 joint values can be set by any URDF tool. Limits are the robot's joint stops;
 //! unbounded rotations are `continuous`, unbounded translations get ±[`FREE_TRANSLATION_M`].
-//! Inertias are about the centre of mass; eigenvalues below [`MIN_INERTIA`] (the coarse source
-//! data makes some light solids slightly indefinite) are raised to it. Every tag is a fixed link
+//! Inertias are about the centre of mass, made physically realizable by [`positive_inertia`]
+//! (the coarse source data makes some light solids slightly indefinite). Every tag is a fixed link
 //! named after it (`T01` …). A frame carrying nothing (no joint, mass, tag or child) is left out.
 //! Links get a cylinder to each child joint and tag as visual geometry (a stick figure); each foot
 //! gets its collision box ([`crate::feet`]).
@@ -226,15 +226,27 @@ fn write_link(out: &mut String, model: &Model, j: usize, q0: &Q, feet: &[FootBox
     let _ = writeln!(out, "  </link>");
 }
 
-/// `inertia` with its principal moments raised to at least [`MIN_INERTIA`].
+/// `inertia` made physically realizable: its principal moments raised to at least
+/// [`MIN_INERTIA`], then, if one exceeds the sum of the other two (no rigid body has such
+/// moments, and MuJoCo refuses them), the other two raised by half the excess each, so the
+/// largest equals their sum. An inertia that is already realizable is returned unchanged
+/// (symmetrized).
 pub fn positive_inertia(inertia: &Matrix3<f64>) -> Matrix3<f64> {
     let sym = (inertia + inertia.transpose()) * 0.5;
     let eig = SymmetricEigen::new(sym);
-    if eig.eigenvalues.iter().all(|&l| l >= MIN_INERTIA) {
+    let mut moments = eig.eigenvalues.map(|l| l.max(MIN_INERTIA));
+    for i in 0..3 {
+        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+        let excess = moments[i] - moments[j] - moments[k];
+        if excess > 0.0 {
+            moments[j] += 0.5 * excess;
+            moments[k] += 0.5 * excess;
+        }
+    }
+    if moments == eig.eigenvalues {
         return sym;
     }
-    let clamped = eig.eigenvalues.map(|l| l.max(MIN_INERTIA));
-    eig.eigenvectors * Matrix3::from_diagonal(&clamped) * eig.eigenvectors.transpose()
+    eig.eigenvectors * Matrix3::from_diagonal(&moments) * eig.eigenvectors.transpose()
 }
 
 pub(crate) fn triple(v: &Vector3<f64>) -> String {
@@ -249,11 +261,11 @@ mod tests {
 
     #[test]
     fn indefinite_inertia_is_made_positive() {
-        let bad = Matrix3::new(1e-2, 0.0, 0.0, 0.0, -8e-4, 0.0, 0.0, 0.0, 2e-2);
+        let bad = Matrix3::new(1e-2, 0.0, 0.0, 0.0, -8e-4, 0.0, 0.0, 0.0, 1e-2);
         let fixed = positive_inertia(&bad);
         let eig = SymmetricEigen::new(fixed).eigenvalues;
         assert!(eig.iter().all(|&l| l >= MIN_INERTIA - 1e-15));
-        assert!((fixed[(0, 0)] - 1e-2).abs() < 1e-12 && (fixed[(2, 2)] - 2e-2).abs() < 1e-12);
+        assert!((fixed[(0, 0)] - 1e-2).abs() < 1e-12 && (fixed[(2, 2)] - 1e-2).abs() < 1e-12);
         let good = Matrix3::from_diagonal(&Vector3::new(0.1, 0.2, 0.3));
         assert_eq!(positive_inertia(&good), good);
     }
@@ -282,17 +294,38 @@ mod tests {
     }
 
     #[test]
-    fn every_body_gets_a_positive_inertia() {
+    fn every_body_gets_a_realizable_inertia() {
         let model = Model::bip2000();
+        let mut changed = 0;
         for j in 0..model.n_frames() {
             let b = model.frame(j).body();
             if b.mass > 0.0 {
-                let eig = SymmetricEigen::new(positive_inertia(&b.inertia_com())).eigenvalues;
+                let fixed = positive_inertia(&b.inertia_com());
+                let eig = SymmetricEigen::new(fixed).eigenvalues;
                 assert!(
                     eig.iter().all(|&l| l >= MIN_INERTIA - 1e-12),
                     "frame {j}: {eig:?}"
                 );
+                let sum = eig.sum();
+                assert!(
+                    eig.iter().all(|&l| l <= sum - l + 1e-12),
+                    "frame {j}: {eig:?} breaks the triangle inequality"
+                );
+                changed += usize::from((fixed - b.inertia_com()).norm() > 1e-12);
             }
         }
+        // Hip brackets 7, 14 (a triangle inequality short by 6e-4 kg·m²), hip levers 8, 15 and
+        // ankle cardans 11, 18 (below MIN_INERTIA), lumbar lever 21 and trunk cardan 22 (both).
+        assert_eq!(changed, 8);
+    }
+
+    #[test]
+    fn an_impossible_inertia_is_made_realizable() {
+        // Principal moments 1e-4, 1e-4, 1e-2 (a thin rod can reach 2e-4 at most about its axis).
+        let rod = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-2));
+        let fixed = positive_inertia(&rod);
+        let half = 0.5 * (1e-2 - 2e-4);
+        let expected = Matrix3::from_diagonal(&Vector3::new(1e-4 + half, 1e-4 + half, 1e-2));
+        assert!((fixed - expected).norm() < 1e-15, "{fixed}");
     }
 }

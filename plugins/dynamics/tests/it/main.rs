@@ -2,5 +2,6 @@
 
 mod alloc;
 mod contact;
+mod mjcf;
 mod rnea;
 mod sim;

@@ -117,7 +117,10 @@ fn forward_dynamics_inverts_inverse_dynamics() {
     let model = Model::bip2000();
     let mut id = InverseDynamics::new(&model);
     let mut rng = ChaCha8Rng::seed_from_u64(21);
+    // Relative to what rounding allows: the mass matrix's condition number (up to 1e9 here: the
+    // 1e-4 kg·m² ankle cardans beside 48 kg of trunk) times the machine epsilon.
     let mut worst = 0.0f64;
+    let mut m = SMatrix::<f64, NV, NV>::zeros();
     for _ in 0..200 {
         let (q, qd, qdd) = random_state(&mut rng, NOMINAL_DIMS);
         let mut tau = [0.0; NV];
@@ -125,9 +128,15 @@ fn forward_dynamics_inverts_inverse_dynamics() {
         let mut back = [0.0; NV];
         id.forward_dynamics(&model, &q, &qd, &tau, &mut back);
         let err = inf_norm(back.iter().zip(&qdd).map(|(a, b)| a - b));
-        worst = worst.max(err / inf_norm(qdd.iter().copied()));
+        id.mass_matrix(&model, &q, &mut m);
+        let sv = m.singular_values();
+        let cond = sv.max() / sv.min();
+        worst = worst.max(err / inf_norm(qdd.iter().copied()) / (cond * f64::EPSILON));
     }
-    assert!(worst < 1e-8, "worst relative acceleration error {worst}");
+    assert!(
+        worst < 10.0,
+        "worst relative acceleration error {worst} × cond(M) × ε"
+    );
 }
 
 #[test]
