@@ -93,12 +93,21 @@ fn bench(c: &mut Criterion) {
 
     // The same contact problem (32 edges, all touching) by NNLS and by clarabel.
     solver.solve(&model, &q2, &qd2, &qdd2, &mut out);
-    let (h, g, allowed, _) = solver.last_problem();
-    let (h, g, allowed) = (*h, *g, *allowed);
+    let problem = solver.last_problem().clone();
+    let (h, g) = problem.normal_equations();
+    let allowed = problem.allowed;
     let mut nnls = Nnls::<N_EDGES>::new();
     let mut beta = [0.0; N_EDGES];
     c.bench_function("contact problem: NNLS (ours)", |b| {
-        b.iter(|| nnls.solve(black_box(&h), black_box(&g), &allowed, &mut beta))
+        b.iter(|| {
+            nnls.solve(
+                black_box(&problem.columns),
+                black_box(&problem.wrench),
+                problem.eps,
+                &allowed,
+                &mut beta,
+            )
+        })
     });
     let idx: Vec<usize> = (0..N_EDGES).filter(|&i| allowed[i]).collect();
     c.bench_function("contact problem: clarabel (setup + solve)", |b| {

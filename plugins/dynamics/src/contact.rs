@@ -14,8 +14,9 @@
 //!    sole (the convex hull of the touching corners) follow from this corner model.
 //! 4. The edge magnitudes β ≥ 0 minimise `|W − Cβ|² + ε|β|²` (C maps them to the wrench at the
 //!    pelvis origin; forces in N and moments in N·m weigh the same, a 1 m lever;
-//!    ε = [`REGULARIZATION`] × the largest diagonal of CᵀC picks the smallest forces where several
-//!    distributions explain W, e.g. in double support), solved by [`crate::nnls`].
+//!    ε = [`REGULARIZATION`] × the largest squared column norm of C picks the smallest forces
+//!    where several distributions explain W, e.g. in double support), solved by [`crate::nnls`]
+//!    directly on the 6 × 32 matrix C (never its 32 × 32 normal equations).
 //! 5. Residual = `W − Cβ`. Joint torques = inverse dynamics minus `Jᵀf` of every corner force;
 //!    their pelvis entries τ16..τ21 are then the residual as generalized forces.
 //!
@@ -28,7 +29,7 @@
 use bip_model::{BodyPoint, Data, Model, Q};
 use nalgebra::Vector3;
 
-use crate::nnls::{Nnls, NnlsInfo};
+use crate::nnls::{Nnls, NnlsInfo, ROWS};
 use crate::rnea::{InverseDynamics, NV};
 
 /// Sole corner tags, right foot then left (T01–T04, T11–T14).
@@ -123,12 +124,48 @@ pub struct ContactSolver {
     /// Edge directions (unit normal component) of the friction pyramid.
     edges: [Vector3<f64>; EDGES],
     nnls: Nnls<N_EDGES>,
-    /// Wrench of each edge at the pelvis origin: (force, moment).
-    columns: [[f64; 6]; N_EDGES],
-    h: [[f64; N_EDGES]; N_EDGES],
-    g: [f64; N_EDGES],
-    allowed: [bool; N_EDGES],
-    beta: [f64; N_EDGES],
+    /// The last frame's contact problem and its solution.
+    problem: ContactProblem,
+}
+
+/// One frame's contact problem: minimise `|W − Cβ|² + ε|β|²` over β ≥ 0 on the allowed edges
+/// (edge `4k + e` is edge `e` of corner `k`), and its solution; for benchmarks and oracles.
+#[derive(Clone, Debug)]
+pub struct ContactProblem {
+    /// Columns of C: the wrench of each edge at the pelvis origin (force, moment).
+    pub columns: [[f64; ROWS]; N_EDGES],
+    /// W: the wrench the motion needs (force, moment).
+    pub wrench: [f64; ROWS],
+    /// ε.
+    pub eps: f64,
+    /// The edges of touching corners.
+    pub allowed: [bool; N_EDGES],
+    /// β.
+    pub beta: [f64; N_EDGES],
+}
+
+impl ContactProblem {
+    /// The normal equations ½ βᵀHβ − gᵀβ of the problem on the allowed edges: H = CᵀC + εI and
+    /// g = CᵀW (rows and columns of other edges are zero).
+    pub fn normal_equations(&self) -> ([[f64; N_EDGES]; N_EDGES], [f64; N_EDGES]) {
+        let on = |a: usize| self.allowed[a];
+        let h = std::array::from_fn(|a| {
+            std::array::from_fn(|b| match (on(a) && on(b), a == b) {
+                (false, _) => 0.0,
+                (true, diag) => {
+                    dot6(&self.columns[a], &self.columns[b]) + if diag { self.eps } else { 0.0 }
+                }
+            })
+        });
+        let g = std::array::from_fn(|a| {
+            if on(a) {
+                dot6(&self.columns[a], &self.wrench)
+            } else {
+                0.0
+            }
+        });
+        (h, g)
+    }
 }
 
 impl ContactSolver {
@@ -169,11 +206,13 @@ impl ContactSolver {
                 Vector3::new(-t, 1.0, -t),
             ],
             nnls: Nnls::new(),
-            columns: [[0.0; 6]; N_EDGES],
-            h: [[0.0; N_EDGES]; N_EDGES],
-            g: [0.0; N_EDGES],
-            allowed: [false; N_EDGES],
-            beta: [0.0; N_EDGES],
+            problem: ContactProblem {
+                columns: [[0.0; ROWS]; N_EDGES],
+                wrench: [0.0; ROWS],
+                eps: 0.0,
+                allowed: [false; N_EDGES],
+                beta: [0.0; N_EDGES],
+            },
         })
     }
 
@@ -187,17 +226,9 @@ impl ContactSolver {
         &self.id
     }
 
-    /// The last frame's contact problem: minimise ½ βᵀHβ − gᵀβ over β ≥ 0 on the allowed edges
-    /// (edge `4k + e` is edge `e` of corner `k`), and its solution; for benchmarks and oracles.
-    pub fn last_problem(
-        &self,
-    ) -> (
-        &[[f64; N_EDGES]; N_EDGES],
-        &[f64; N_EDGES],
-        &[bool; N_EDGES],
-        &[f64; N_EDGES],
-    ) {
-        (&self.h, &self.g, &self.allowed, &self.beta)
+    /// The last frame's contact problem and its solution.
+    pub fn last_problem(&self) -> &ContactProblem {
+        &self.problem
     }
 
     /// World positions of the eight sole corners at `q` (right T01–T04, left T11–T14), with
@@ -221,46 +252,33 @@ impl ContactSolver {
         self.id.rnea(model, q, qd, qdd, &mut tau);
         let (wf, wm) = self.id.base_wrench();
         let origin = self.id.data().frame_origin(self.id.base_frame());
-        let wrench = [wf.x, wf.y, wf.z, wm.x, wm.y, wm.z];
+        let p = &mut self.problem;
+        p.wrench = [wf.x, wf.y, wf.z, wm.x, wm.y, wm.z];
 
         // Touching corners and the wrench of each of their pyramid edges.
         let mut touching = [false; 8];
         let mut points = [Vector3::zeros(); 8];
-        let allowed = &mut self.allowed;
+        let mut col_max = 0.0f64;
         for (k, c) in self.corners.iter().enumerate() {
-            let p = model.point_position(self.id.data(), q, c).coords;
-            let v = self.id.point_velocity(c.frame, &p);
-            points[k] = p;
+            let pos = model.point_position(self.id.data(), q, c).coords;
+            let v = self.id.point_velocity(c.frame, &pos);
+            points[k] = pos;
             touching[k] =
-                p.y - self.cfg.ground_y <= self.cfg.height_m && v.norm() <= self.cfg.speed_m_s;
+                pos.y - self.cfg.ground_y <= self.cfg.height_m && v.norm() <= self.cfg.speed_m_s;
             for (e, u) in self.edges.iter().enumerate() {
-                let m = (p - origin).cross(u);
-                self.columns[k * EDGES + e] = [u.x, u.y, u.z, m.x, m.y, m.z];
-                allowed[k * EDGES + e] = touching[k];
-            }
-        }
-        // Normal equations on the allowed edges.
-        let mut diag_max = 0.0f64;
-        for a in 0..N_EDGES {
-            self.g[a] = 0.0;
-            if !allowed[a] {
-                continue;
-            }
-            self.g[a] = dot6(&self.columns[a], &wrench);
-            for b in 0..=a {
-                if allowed[b] {
-                    let v = dot6(&self.columns[a], &self.columns[b]);
-                    self.h[a][b] = v;
-                    self.h[b][a] = v;
+                let m = (pos - origin).cross(u);
+                let col = [u.x, u.y, u.z, m.x, m.y, m.z];
+                p.columns[k * EDGES + e] = col;
+                p.allowed[k * EDGES + e] = touching[k];
+                if touching[k] {
+                    col_max = col_max.max(dot6(&col, &col));
                 }
             }
-            diag_max = diag_max.max(self.h[a][a]);
         }
-        let eps = REGULARIZATION * diag_max;
-        for a in (0..N_EDGES).filter(|&a| allowed[a]) {
-            self.h[a][a] += eps;
-        }
-        out.solver = self.nnls.solve(&self.h, &self.g, allowed, &mut self.beta);
+        p.eps = REGULARIZATION * col_max;
+        out.solver = self
+            .nnls
+            .solve(&p.columns, &p.wrench, p.eps, &p.allowed, &mut p.beta);
 
         // Corner forces: per foot, into the torques, out of the residual.
         let mut supplied = [0.0; 6];
@@ -275,9 +293,12 @@ impl ContactSolver {
                 foot.corners += 1;
                 let mut f = Vector3::zeros();
                 for e in 0..EDGES {
-                    let b = self.beta[k * EDGES + e];
+                    let b = self.problem.beta[k * EDGES + e];
                     f += self.edges[e] * b;
-                    for (s, c) in supplied.iter_mut().zip(&self.columns[k * EDGES + e]) {
+                    for (s, c) in supplied
+                        .iter_mut()
+                        .zip(&self.problem.columns[k * EDGES + e])
+                    {
                         *s += c * b;
                     }
                 }

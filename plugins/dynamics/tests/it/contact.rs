@@ -39,7 +39,9 @@ fn nnls_finds_the_optimum_clarabel_finds() {
             *v = rng.random_range(-3.0..3.0);
         }
         solver.solve(&model, &q, &[0.0; NV], &qdd, &mut out);
-        let (h, g, allowed, beta) = solver.last_problem();
+        let problem = solver.last_problem();
+        let (h, g) = problem.normal_equations();
+        let (h, g, allowed, beta) = (&h, &g, &problem.allowed, &problem.beta);
         let idx: Vec<usize> = (0..N_EDGES).filter(|&i| allowed[i]).collect();
         let n = idx.len();
         if n == 0 {
