@@ -1,5 +1,5 @@
 //! The tracking controller: feedforward torques from our inverse dynamics of the reference, PD on
-//! the joint error, and the optional bounded PD assist at the pelvis.
+//! the joint error, and the optional bounded assist at the pelvis.
 //!
 //! Feedforward: `τ_ff = RNEA(q_ref, q̇_ref, q̈_ref)[q1..q15] − Jᵀ F_c`, where `F_c` are the
 //! contact forces that best explain the reference's base wrench ([`crate::contact`], computed on
@@ -13,6 +13,12 @@
 //! torque is exactly `τ_ff + kp (q_ref − q⁺) + kd (q̇_ref − q̇⁺)` on the end-of-step state (one
 //! substep). This stays stable on the light ankle links even without armature. With torque
 //! limits the PD is explicit on the start-of-step state, then clamped.
+//!
+//! Assist: the same inverse dynamics also gives the residual, the wrench at the pelvis that no
+//! feasible contact force supplies; the assist applies it as a feedforward plus a PD toward the
+//! reference pelvis pose, the sum bounded (like OpenSim's RRA residual actuators). With the PD
+//! alone, the robot had to fall behind the reference far enough for the PD to build that wrench
+//! (2 cm, saturating the 500 N bound, on the synthetic walk).
 
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
@@ -75,15 +81,17 @@ pub(crate) struct BaseState {
     pub angular: Vector3<f64>,
 }
 
-/// The assist wrench at the pelvis centre of mass (force, moment), bounded.
+/// The assist wrench at the pelvis centre of mass (force, moment): the feedforward `ff` (the same
+/// point and axes) plus the PD toward `target`, bounded.
 pub(crate) fn assist(
     g: &AssistGains,
     now: &BaseState,
     target: &BaseState,
+    ff: (Vector3<f64>, Vector3<f64>),
 ) -> (Vector3<f64>, Vector3<f64>) {
     let err = target.rotation * now.rotation.inverse();
-    let force = (target.com - now.com) * g.kp + (target.velocity - now.velocity) * g.kd;
-    let moment = err.scaled_axis() * g.kr + (target.angular - now.angular) * g.dr;
+    let force = ff.0 + (target.com - now.com) * g.kp + (target.velocity - now.velocity) * g.kd;
+    let moment = ff.1 + err.scaled_axis() * g.kr + (target.angular - now.angular) * g.dr;
     (
         clamp_norm(force, g.force_max),
         clamp_norm(moment, g.moment_max),
@@ -151,9 +159,14 @@ mod tests {
             angular: Vector3::zeros(),
         };
         let g = AssistGains::default();
-        let (f, m) = assist(&g, &at(0.0), &at(0.001));
+        let none = (Vector3::zeros(), Vector3::zeros());
+        let (f, m) = assist(&g, &at(0.0), &at(0.001), none);
         assert!((f.x - 20.0).abs() < 1e-9 && m.norm() == 0.0);
-        let (f, _) = assist(&g, &at(0.0), &at(1.0));
+        let (f, _) = assist(&g, &at(0.0), &at(1.0), none);
         assert!((f.norm() - g.force_max).abs() < 1e-9);
+        let ff = (Vector3::new(0.0, 100.0, 0.0), Vector3::new(0.0, 0.0, -30.0));
+        let (f, m) = assist(&g, &at(0.0), &at(0.001), ff);
+        assert!((f - Vector3::new(20.0, 100.0, 0.0)).norm() < 1e-9);
+        assert!((m - ff.1).norm() < 1e-12);
     }
 }

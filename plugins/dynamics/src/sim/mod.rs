@@ -5,8 +5,9 @@
 //! of [`Snapshot`]s. Each [`Simulation::step`] (1 ms by default):
 //! 1. feedforward torques from our inverse dynamics of the reference with the contact forces
 //!    that best explain it ([`crate::contact`]); PD on the joint error ([`controller`]);
-//! 2. with [`Assist::Residual`], a bounded PD wrench on the pelvis toward the reference pelvis
-//!    pose — the "residual" help the motion needed, as OpenSim's RRA reports it;
+//! 2. with [`Assist::Residual`], a bounded wrench on the pelvis: the reference's residual (from
+//!    the same inverse dynamics) plus a PD toward the reference pelvis pose — the "residual" help
+//!    the motion needed, as OpenSim's RRA reports it;
 //! 3. one rapier step (one substep, [`SimConfig::pgs_iterations`] PGS iterations, CCD off,
 //!    contact points recomputed every step);
 //! 4. the new [`SimState`]: q1..q25 in the model's coordinates, the torques applied, the contact
@@ -64,7 +65,8 @@ pub const FALL_JOINT_ERROR: f64 = std::f64::consts::FRAC_PI_4;
 /// Help at the pelvis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Assist {
-    /// A bounded PD wrench toward the reference pelvis pose (reported every step).
+    /// The reference's residual plus a PD toward the reference pelvis pose, bounded (reported
+    /// every step).
     Residual,
     /// None: BIP on its own.
     None,
@@ -555,7 +557,7 @@ impl Simulation {
         let pose = self.data_target.frame_pose(self.layout.root_frame);
         let (velocity, angular) = build::base_twist(&self.layout, &self.data_target, &target.qd);
         BaseState {
-            com: pose * self.layout.root_com,
+            com: (pose * nalgebra::Point3::from(self.layout.root_com)).coords,
             rotation: pose.rotation,
             velocity,
             angular,
@@ -580,7 +582,14 @@ impl Simulation {
             return (Vector3::zeros(), Vector3::zeros(), now.com);
         }
         let goal = self.target_base(target);
-        let (f, m) = controller::assist(&self.config.assist_gains, &now, &goal);
+        // The reference's residual (at the pelvis origin of the reference) moved to the COM.
+        let fd = &self.frame_dynamics;
+        let lever = goal.com - self.data_target.frame_origin(self.layout.root_frame);
+        let ff = (
+            fd.residual_force,
+            fd.residual_moment - lever.cross(&fd.residual_force),
+        );
+        let (f, m) = controller::assist(&self.config.assist_gains, &now, &goal, ff);
         let rb = &mut self.world.bodies[self.handles.root];
         rb.add_force(to_vec(&f), false);
         rb.add_torque(to_vec(&m), false);

@@ -1,4 +1,4 @@
-//! The rapier simulation: standing still without help, tracking a squat with the assist,
+//! The rapier simulation: standing still without help, tracking a squat with little assist,
 //! determinism, snapshots, falls.
 
 use bip_dynamics::sim::{Assist, EventKind, Reference, SimConfig, SimState, Simulation};
@@ -96,6 +96,19 @@ fn squat_is_tracked_with_the_assist() {
     }
     let rms = (sq / states.len() as f64).sqrt().to_degrees();
     assert!(rms < 1.0, "joint RMS {rms}°");
+    // A squat with flat feet is dynamically consistent: the assist has little to do.
+    let force = states
+        .iter()
+        .map(|s| s.assist.force.norm())
+        .fold(0.0, f64::max);
+    let moment = states
+        .iter()
+        .map(|s| s.assist.moment.norm())
+        .fold(0.0, f64::max);
+    assert!(
+        force < 25.0 && moment < 5.0,
+        "assist peak {force} N, {moment} N·m"
+    );
 }
 
 #[test]
