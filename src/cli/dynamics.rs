@@ -106,9 +106,15 @@ fn print_summary(
     let r = &s.residual;
     let g = &s.guidelines;
     let yes = |b: bool| if b { "met" } else { "NOT met" };
+    let [vx, vz] = s.ground_velocity_m_s;
+    let belt = if [vx, vz] == [0.0; 2] {
+        String::new()
+    } else {
+        format!(", a treadmill: belt at ({vx:.2}, {vz:.2}) m/s")
+    };
     writeln!(
         out,
-        "inverse dynamics of {} frames (cutoff {} Hz, μ {}, ground at y = {:.4} m, {} held rows)",
+        "inverse dynamics of {} frames (cutoff {} Hz, μ {}, ground at y = {:.4} m{belt}, {} held rows)",
         s.frames, s.cutoff_hz, s.mu, s.ground_y_m, s.held_rows
     )?;
     writeln!(

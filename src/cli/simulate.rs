@@ -8,6 +8,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use bip_dynamics::ground::Ground;
 use bip_dynamics::series::DEFAULT_CUTOFF_HZ;
 use bip_dynamics::sim::{
     Assist, EventKind, Reference, RunMetrics, RunSummary, SimConfig, SimState, Simulation,
@@ -70,9 +71,19 @@ struct Run {
 pub fn run(a: SimulateArgs) -> CliResult {
     let input = a.input.display().to_string();
     let series = super::dynamics::load_postures(&a.input)?;
-    let motion = series
+    let mut motion = series
         .motion(a.cutoff)
         .map_err(|e| format!("{input}: {e}"))?;
+    // A treadmill trial is simulated on still ground, in the belt's frame (same forces).
+    let model = Model::bip2000();
+    let ground = Ground::estimate(&model, &motion).map_err(|e| format!("{input}: {e}"))?;
+    if ground.is_moving() {
+        let [vx, vz] = ground.velocity_m_s;
+        eprintln!(
+            "{input}: a treadmill trial (belt at ({vx:.2}, {vz:.2}) m/s): simulated in the belt's frame, the pelvis advancing at the belt's speed"
+        );
+        ground.to_belt_frame(&mut motion);
+    }
     let reference = Reference::with_derivatives(motion.time, motion.q, motion.qd, motion.qdd)
         .map_err(|e| format!("{input}: {e}"))?;
     let config = SimConfig {
@@ -86,7 +97,7 @@ pub fn run(a: SimulateArgs) -> CliResult {
         snapshot_every: a.snapshot_every,
         ..SimConfig::default()
     };
-    let sim = Simulation::new(Model::bip2000(), reference, config)?;
+    let sim = Simulation::new(model, reference, config)?;
     let run = simulate(sim, !a.json)?;
     if let Some(path) = &a.output {
         std::fs::write(path, csv_text(&run.rows))

@@ -6,7 +6,8 @@
 //!    origin, world axes) that the motion needs from outside.
 //! 2. A sole corner (tags T01–T04 right, T11–T14 left) touches the ground when it is at most
 //!    [`ContactConfig::height_m`] above the ground plane `y = ground_y` and moves slower than
-//!    [`ContactConfig::speed_m_s`].
+//!    [`ContactConfig::speed_m_s`] relative to the ground's surface (a treadmill belt moves:
+//!    [`crate::ground`]).
 //! 3. Each touching corner carries a force inside a **linearized friction cone**: the pyramid
 //!    `|f_x|, |f_z| ≤ μ/√2 · f_y` inscribed in the cone `|f_t| ≤ μ f_y` (so it never exceeds the
 //!    true friction; it loses at most 29 % of it along the diagonals), written as a non-negative
@@ -58,6 +59,8 @@ pub struct ContactConfig {
     pub speed_m_s: f64,
     /// Height of the ground plane [m] (world Y).
     pub ground_y: f64,
+    /// Velocity of the ground's surface [m/s], world X and Z (a treadmill belt; zero overground).
+    pub ground_velocity: [f64; 2],
 }
 
 impl Default for ContactConfig {
@@ -71,6 +74,7 @@ impl Default for ContactConfig {
             height_m: 0.03,
             speed_m_s: 1.0,
             ground_y: 0.0,
+            ground_velocity: [0.0; 2],
         }
     }
 }
@@ -80,7 +84,7 @@ impl Default for ContactConfig {
 pub enum ContactError {
     #[error("the model has no sole corner tag {0}")]
     MissingTag(&'static str),
-    #[error("{name} = {value} must be a finite number ≥ 0")]
+    #[error("{name} = {value} must be a finite number (≥ 0 for μ and the thresholds)")]
     BadSetting { name: &'static str, value: f64 },
 }
 
@@ -180,11 +184,14 @@ impl ContactSolver {
                 return Err(ContactError::BadSetting { name, value });
             }
         }
-        if !cfg.ground_y.is_finite() {
-            return Err(ContactError::BadSetting {
-                name: "ground height",
-                value: cfg.ground_y,
-            });
+        for (name, value) in [
+            ("ground height", cfg.ground_y),
+            ("ground velocity x", cfg.ground_velocity[0]),
+            ("ground velocity z", cfg.ground_velocity[1]),
+        ] {
+            if !value.is_finite() {
+                return Err(ContactError::BadSetting { name, value });
+            }
         }
         let mut corners = [model.tag_point(0); 8];
         for (c, name) in corners.iter_mut().zip(CORNER_TAGS) {
@@ -259,9 +266,11 @@ impl ContactSolver {
         let mut touching = [false; 8];
         let mut points = [Vector3::zeros(); 8];
         let mut col_max = 0.0f64;
+        let [gx, gz] = self.cfg.ground_velocity;
+        let ground_velocity = Vector3::new(gx, 0.0, gz);
         for (k, c) in self.corners.iter().enumerate() {
             let pos = model.point_position(self.id.data(), q, c).coords;
-            let v = self.id.point_velocity(c.frame, &pos);
+            let v = self.id.point_velocity(c.frame, &pos) - ground_velocity;
             points[k] = pos;
             touching[k] =
                 pos.y - self.cfg.ground_y <= self.cfg.height_m && v.norm() <= self.cfg.speed_m_s;
@@ -382,6 +391,27 @@ mod tests {
         assert_eq!([out.feet[0].corners, out.feet[1].corners], [0, 0]);
         assert!((out.residual_force.y - model.total_mass() * 9.81).abs() < 1e-9);
         assert!(out.feet[0].cop.is_none());
+    }
+
+    #[test]
+    fn on_a_belt_contacts_are_judged_relative_to_it() {
+        // Standing on a treadmill belt at 1.1 m/s: the whole robot rides backward with it.
+        let model = Model::bip2000();
+        let mut qd = [0.0; NV];
+        qd[15] = -1.1;
+        let mut out = FrameDynamics::default();
+        let still = ContactConfig::default();
+        let mut solver = ContactSolver::new(&model, still).unwrap();
+        solver.solve(&model, &standing(), &qd, &[0.0; NV], &mut out);
+        assert_eq!([out.feet[0].corners, out.feet[1].corners], [0, 0]);
+        let belt = ContactConfig {
+            ground_velocity: [-1.1, 0.0],
+            ..still
+        };
+        let mut solver = ContactSolver::new(&model, belt).unwrap();
+        solver.solve(&model, &standing(), &qd, &[0.0; NV], &mut out);
+        assert_eq!([out.feet[0].corners, out.feet[1].corners], [4, 4]);
+        assert!(out.residual_force.norm() < 1e-3, "{out:?}");
     }
 
     #[test]

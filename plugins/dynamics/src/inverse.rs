@@ -2,9 +2,10 @@
 //! ground reaction force and centre of pressure of each foot, the residual wrench and the ZMP;
 //! per trial the peaks, RMS values and OpenSim's residual guidelines.
 //!
-//! The ground plane is, unless given, the median over the frames of the lowest sole corner (in
-//! walking some corner touches in every frame, so this finds the floor of the recording even when
-//! the calibrated ankle height leaves the soles a little above or below y = 0).
+//! The ground is, unless given, found from the sole corners ([`crate::ground`]): its height (the
+//! floor of the recording even when the calibrated ankle height leaves the soles a little above
+//! or below y = 0) and, on a treadmill, the belt's velocity, relative to which contacts are
+//! judged.
 //!
 //! OpenSim's guidelines (the anchor users know), evaluated per trial with the contact forces
 //! found here as the "external force":
@@ -23,6 +24,7 @@ use bip_model::Model;
 use nalgebra::Vector3;
 
 use crate::contact::{ContactConfig, ContactError, ContactSolver, FrameDynamics};
+use crate::ground::Ground;
 use crate::rnea::{GRAVITY, NV};
 use crate::series::{DEFAULT_CUTOFF_HZ, Motion, PostureSeries, SeriesError};
 
@@ -33,8 +35,8 @@ pub struct InverseConfig {
     pub cutoff_hz: f64,
     /// Friction coefficient.
     pub mu: f64,
-    /// Ground plane height [m]; `None` to find it from the sole corners (module doc).
-    pub ground_y: Option<f64>,
+    /// The ground; `None` to find it from the sole corners (module doc).
+    pub ground: Option<Ground>,
 }
 
 impl Default for InverseConfig {
@@ -42,7 +44,7 @@ impl Default for InverseConfig {
         Self {
             cutoff_hz: DEFAULT_CUTOFF_HZ,
             mu: ContactConfig::default().mu,
-            ground_y: None,
+            ground: None,
         }
     }
 }
@@ -128,6 +130,8 @@ pub struct InverseStats {
     pub cutoff_hz: f64,
     pub mu: f64,
     pub ground_y_m: f64,
+    /// Velocity of the ground's surface [m/s], world X and Z (a treadmill; zero overground).
+    pub ground_velocity_m_s: [f64; 2],
     pub held_rows: usize,
     /// Peak |τ| per joint, `q1`..`q15` [N·m].
     pub torque_peak_nm: std::collections::BTreeMap<String, f64>,
@@ -154,21 +158,17 @@ pub fn run(
     mut progress: impl FnMut(usize),
 ) -> Result<InverseTrial, InverseError> {
     let motion = series.motion(cfg.cutoff_hz)?;
-    let contact = ContactConfig {
-        mu: cfg.mu,
-        ground_y: 0.0,
-        ..ContactConfig::default()
-    };
-    let solver = ContactSolver::new(model, contact)?;
-    let ground_y = match cfg.ground_y {
-        Some(y) => y,
-        None => ground_level(model, &solver, &motion),
+    let ground = match cfg.ground {
+        Some(g) => g,
+        None => Ground::estimate(model, &motion)?,
     };
     let mut solver = ContactSolver::new(
         model,
         ContactConfig {
-            ground_y,
-            ..contact
+            mu: cfg.mu,
+            ground_y: ground.height_m,
+            ground_velocity: ground.velocity_m_s,
+            ..ContactConfig::default()
         },
     )?;
     let n = motion.time.len();
@@ -183,29 +183,12 @@ pub fn run(
         }
     }
     progress(n);
-    let stats = statistics(model, &motion, &frames, cfg, ground_y, micros);
+    let stats = statistics(model, &motion, &frames, cfg, &ground, micros);
     Ok(InverseTrial {
         time: motion.time,
         frames,
         stats,
     })
-}
-
-/// The median over the frames of the lowest sole corner's height.
-fn ground_level(model: &Model, solver: &ContactSolver, motion: &Motion) -> f64 {
-    let mut data = model.new_data();
-    let mut lowest: Vec<f64> = motion
-        .q
-        .iter()
-        .map(|q| {
-            solver
-                .corner_positions(model, &mut data, q)
-                .iter()
-                .fold(f64::INFINITY, |m, p| m.min(p.y))
-        })
-        .collect();
-    lowest.sort_by(f64::total_cmp);
-    lowest.get(lowest.len() / 2).copied().unwrap_or(0.0)
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -220,7 +203,7 @@ fn statistics(
     motion: &Motion,
     frames: &[FrameDynamics],
     cfg: &InverseConfig,
-    ground_y: f64,
+    ground: &Ground,
     mut micros: Vec<f64>,
 ) -> InverseStats {
     let n = frames.len().max(1) as f64;
@@ -248,7 +231,7 @@ fn statistics(
         .iter()
         .map(|q| {
             model.forward_kinematics(&mut data, q);
-            model.center_of_mass(&data).y - ground_y
+            model.center_of_mass(&data).y - ground.height_m
         })
         .sum::<f64>()
         / n;
@@ -274,7 +257,8 @@ fn statistics(
         frames: frames.len(),
         cutoff_hz: cfg.cutoff_hz,
         mu: cfg.mu,
-        ground_y_m: ground_y,
+        ground_y_m: ground.height_m,
+        ground_velocity_m_s: ground.velocity_m_s,
         held_rows: motion.held_rows,
         torque_peak_nm: (0..15)
             .map(|i| {

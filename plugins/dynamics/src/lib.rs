@@ -11,6 +11,7 @@
 
 pub mod contact;
 pub mod filter;
+pub mod ground;
 pub mod inverse;
 pub mod nnls;
 pub mod rnea;

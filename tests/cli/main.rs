@@ -1,0 +1,261 @@
+//! The command-line tools run as the user runs them (the binary, no window: these tests build
+//! without the `gui` feature): bad input gives one line naming the file (and the row), exit
+//! code 1, never a panic.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn bipmirror(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_bipmirror"))
+        .args(args)
+        .output()
+        .expect("run bipmirror")
+}
+
+/// A posture CSV header (`time,q1..q25`) and `rows` rows of the standing posture, 100 Hz.
+fn postures(rows: usize) -> String {
+    let mut s = String::from("time");
+    for i in 1..=25 {
+        s.push_str(&format!(",q{i}"));
+    }
+    s.push('\n');
+    let q = bip_model::standing();
+    for k in 0..rows {
+        s.push_str(&format!("{}", k as f64 * 0.01));
+        for v in q {
+            s.push_str(&format!(",{v}"));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Replaces field `col` (0 = time) of data row `row` (1 = the first after the header).
+fn with_field(text: &str, row: usize, col: usize, value: &str) -> String {
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut fields: Vec<&str> = lines[row].split(',').collect();
+    fields[col] = value;
+    lines[row] = fields.join(",");
+    lines.join("\n") + "\n"
+}
+
+/// `simulate` (and `dynamics inverse`) on `path` fails cleanly: exit code 1, one stderr line that
+/// names the file and contains `expect`.
+fn fails_cleanly(path: &Path, expect: &str) {
+    let file = path.to_str().expect("UTF-8 temp path");
+    let out_csv = path.with_extension("out.csv");
+    let out_csv = out_csv.to_str().expect("UTF-8 temp path");
+    for args in [
+        vec!["simulate", file, "--json"],
+        vec!["dynamics", "inverse", file, "-o", out_csv],
+    ] {
+        let out = bipmirror(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(
+            stderr.contains(file) && stderr.contains(expect),
+            "{args:?}: expected the file and {expect:?} in {stderr}"
+        );
+        assert!(out.stdout.is_empty(), "{args:?}: printed figures");
+    }
+}
+
+#[test]
+fn simulate_rejects_bad_input_with_one_line() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let good = postures(30);
+    let cases: [(&str, Vec<u8>, &str); 8] = [
+        ("empty.csv", Vec::new(), "empty"),
+        ("header.csv", postures(0).into_bytes(), "no posture rows"),
+        (
+            "nan.csv",
+            with_field(&good, 4, 6, "NaN").into_bytes(),
+            "row 5: column q6",
+        ),
+        (
+            "text.csv",
+            with_field(&good, 2, 1, "abc").into_bytes(),
+            "row 3: column q1",
+        ),
+        (
+            "backwards.csv",
+            with_field(&good, 10, 0, "0.02").into_bytes(),
+            "row 11: time",
+        ),
+        (
+            "short.csv",
+            (good.clone() + "0.5,1,2\n").into_bytes(),
+            "row 32",
+        ),
+        (
+            "no-q25.csv",
+            good.replace(",q25\n", ",x\n").into_bytes(),
+            "no column \"q25\"",
+        ),
+        (
+            "corrupt.c3d",
+            (0..4096u32)
+                .map(|i| (i * 2_654_435_761 >> 13) as u8)
+                .collect(),
+            "",
+        ),
+    ];
+    for (name, bytes, expect) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).expect("write the input");
+        fails_cleanly(&path, expect);
+    }
+    fails_cleanly(&dir.path().join("missing.csv"), "No such file");
+}
+
+#[test]
+fn simulate_runs_a_good_file() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("standing.csv");
+    std::fs::write(&path, postures(30)).expect("write the input");
+    let out_csv = dir.path().join("sim.csv");
+    let out = bipmirror(&[
+        "simulate",
+        path.to_str().expect("UTF-8 temp path"),
+        "-o",
+        out_csv.to_str().expect("UTF-8 temp path"),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON figures");
+    assert_eq!(j["frames"], 30);
+    assert!(j["fell_at_s"].is_null(), "{j}");
+    let rows = std::fs::read_to_string(&out_csv).expect("the output CSV");
+    assert_eq!(rows.lines().count(), 31);
+}
+
+/// Column `name` of a tab-separated OpenSim `.mot` file (after `endheader` and the names).
+fn mot_column(text: &str, name: &str) -> Vec<f64> {
+    let mut lines = text.lines().skip_while(|l| l.trim() != "endheader").skip(1);
+    let names: Vec<&str> = lines.next().expect("column names").split('\t').collect();
+    let col = names
+        .iter()
+        .position(|n| n.trim() == name)
+        .unwrap_or_else(|| panic!("no column {name}"));
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            l.split('\t')
+                .nth(col)
+                .expect("field")
+                .trim()
+                .parse()
+                .expect("number")
+        })
+        .collect()
+}
+
+/// `y` sampled at `ts` on `t`, linearly.
+fn interpolate(t: &[f64], y: &[f64], at: f64) -> f64 {
+    let k = t.partition_point(|&x| x <= at).clamp(1, t.len() - 1);
+    let w = ((at - t[k - 1]) / (t[k] - t[k - 1])).clamp(0.0, 1.0);
+    y[k - 1] + w * (y[k] - y[k - 1])
+}
+
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let var = |v: &[f64], m: f64| v.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+    cov / (var(a, ma) * var(b, mb)).sqrt()
+}
+
+/// OpenSim's subject01 walks on a treadmill: calibrated on its static trial and solved, its
+/// inverse dynamics finds the belt, finds each foot's stance where the force plates say, with a
+/// vertical force that follows theirs, and needs little residual (it needed 902 N RMS when the
+/// stance foot, riding the belt at 1.1 m/s, was taken as sliding).
+#[test]
+fn subject01_contacts_follow_its_force_plates() {
+    let Some(data) = bip_testkit::shared_data() else {
+        return;
+    };
+    let trial = data.join("walking/opensim-gait2354");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = |name: &str| dir.path().join(name).to_str().expect("UTF-8").to_string();
+    let arg = |p: std::path::PathBuf| p.to_str().expect("UTF-8").to_string();
+    for args in [
+        vec![
+            "calibrate".to_string(),
+            arg(trial.join("subject01_static.trc")),
+            "-o".into(),
+            path("s01.ron"),
+        ],
+        vec![
+            "solve".into(),
+            arg(trial.join("subject01_walk1.trc")),
+            "--subject".into(),
+            path("s01.ron"),
+            "-o".into(),
+            path("walk.csv"),
+        ],
+    ] {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = bipmirror(&args);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let out = bipmirror(&[
+        "dynamics",
+        "inverse",
+        &path("walk.csv"),
+        "-o",
+        &path("id.csv"),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let belt = j["ground_velocity_m_s"][0].as_f64().expect("belt speed");
+    assert!((-1.3..-1.0).contains(&belt), "belt {belt} m/s");
+    let rms = j["residual"]["force_rms_n"].as_f64().expect("residual RMS");
+    assert!(rms < 25.0, "residual force RMS {rms} N");
+
+    let id = std::fs::read_to_string(path("id.csv")).expect("the output");
+    let mut lines = id.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect("column");
+    let (t, r, l) = (col("time"), col("grf_r_y"), col("grf_l_y"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|line| line.split(',').map(|f| f.parse().unwrap_or(0.0)).collect())
+        .collect();
+    let grf = std::fs::read_to_string(trial.join("subject01_walk1_grf.mot")).expect("GRF");
+    let plate_t = mot_column(&grf, "time");
+    // subject01_walk1_grf.xml: ground_force_* is applied to calcn_r, 1_ground_force_* to calcn_l.
+    for (ours, plate) in [(r, "ground_force_vy"), (l, "1_ground_force_vy")] {
+        let fy = mot_column(&grf, plate);
+        let theirs: Vec<f64> = rows
+            .iter()
+            .map(|x| interpolate(&plate_t, &fy, x[t]))
+            .collect();
+        let mine: Vec<f64> = rows.iter().map(|x| x[ours]).collect();
+        let agree = theirs
+            .iter()
+            .zip(&mine)
+            .filter(|(p, m)| (**p > 20.0) == (**m > 1.0))
+            .count() as f64
+            / rows.len() as f64;
+        assert!(
+            agree >= 0.9,
+            "{plate}: stance agrees on {agree:.3} of the frames"
+        );
+        let r = correlation(&theirs, &mine);
+        assert!(r >= 0.95, "{plate}: vertical force correlation {r:.3}");
+    }
+}
