@@ -5,6 +5,8 @@
 //! a test without them says so and returns; with `BIPMIRROR_STRICT=1` (set by `.ci/run`) a
 //! missing one is a failure, so CI cannot pass a test that compared nothing.
 //!
+//! [`alloc`] is the counting allocator of the no-allocation tests.
+//!
 //! ```no_run
 //! if let Some(dir) = bip_testkit::shared_data() {
 //!     let _trial = dir.join("walking/opensim-core-c3d/walking2.c3d");
@@ -13,6 +15,8 @@
 //!     // run the python oracle
 //! }
 //! ```
+
+pub mod alloc;
 
 use std::path::PathBuf;
 use std::process::Command;

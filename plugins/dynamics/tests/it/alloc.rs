@@ -1,54 +1,16 @@
 //! The per-frame path of the inverse dynamics (RNEA, mass matrix, forward dynamics, one frame of
-//! contacts and residual) allocates nothing: a counting global allocator for this test binary,
-//! counting per thread so parallel tests do not interfere.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+//! contacts and residual) allocates nothing: a counting global allocator for this test binary
+//! (`bip_testkit::alloc`, counting per thread so parallel tests do not interfere).
 
 use bip_dynamics::InverseDynamics;
 use bip_dynamics::contact::{ContactConfig, ContactSolver, FrameDynamics};
 use bip_dynamics::rnea::NV;
 use bip_model::{Model, standing};
+use bip_testkit::alloc::allocations;
 use nalgebra::SMatrix;
 
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    // `try_with`: the thread-local may already be gone while a thread exits.
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator; counting touches only a
-// const-initialised thread-local `Cell`, which never allocates.
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations made so far by the calling thread (for any test of this binary).
-pub fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
+static GLOBAL: bip_testkit::alloc::Counting = bip_testkit::alloc::Counting;
 
 #[test]
 fn inverse_dynamics_allocates_nothing_per_frame() {

@@ -1,51 +1,15 @@
 //! The per-frame path (FK, positions, Jacobian, centre of mass) allocates nothing: a counting
-//! global allocator for this test binary, counting per thread so parallel tests do not interfere.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+//! global allocator for this test binary (`bip_testkit::alloc`, counting per thread so parallel
+//! tests do not interfere).
 
 use bip_model::{MarkerSet, Model, NQ};
+use bip_testkit::alloc::allocations;
 use nalgebra::Point3;
 
 use crate::common::{random_q, rng};
 
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    // `try_with`: the thread-local may already be gone while a thread exits.
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator; counting touches only a
-// const-initialised thread-local `Cell`, which never allocates.
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
+static GLOBAL: bip_testkit::alloc::Counting = bip_testkit::alloc::Counting;
 
 #[test]
 fn kinematics_allocates_nothing_per_call() {

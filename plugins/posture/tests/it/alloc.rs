@@ -1,45 +1,14 @@
 //! The per-frame solve allocates nothing after the warm-up: a counting global allocator
-//! (counting only the allocations of the thread that asks, so parallel tests do not interfere).
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+//! (`bip_testkit::alloc`, counting only the allocations of the thread that asks, so parallel
+//! tests do not interfere).
 
 use bip_capture::synthetic::{Occlusion, OcclusionWindow, Subject, SubjectConfig};
 use bip_model::{MarkerSet, Model};
 use bip_posture::{PostureFlags, Solver, SolverConfig};
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator; the counter is a
-// const-initialised thread-local, which itself never allocates.
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use bip_testkit::alloc::allocations;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(|c| c.get())
-}
+static GLOBAL: bip_testkit::alloc::Counting = bip_testkit::alloc::Counting;
 
 #[test]
 fn solve_allocates_nothing_after_warm_up() {
