@@ -1,16 +1,17 @@
 //! `bipmirror dynamics inverse`: the joint torques, ground reaction forces, residual wrench and
 //! ZMP of every frame of a posture series (`time,q1..q25` as `solve` writes it) or of a recording
-//! (solved first with `solve`'s default settings), as CSV, with a summary or `--json` statistics.
+//! (solved first with `solve`'s default settings), as CSV, with a summary or `--json` statistics,
+//! and with `--report DIR` plots of the residual against OpenSim's guideline bands.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use bip_dynamics::inverse::{self, InverseConfig, InverseStats};
+use bip_dynamics::inverse::{self, InverseConfig, InverseStats, InverseTrial};
 use bip_dynamics::series::{DEFAULT_CUTOFF_HZ, PostureSeries};
 use bip_model::Model;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{CliError, CliResult};
+use super::{CliError, CliResult, report};
 
 #[derive(clap::Args)]
 pub struct DynamicsArgs {
@@ -41,6 +42,10 @@ pub struct InverseArgs {
     /// Friction coefficient of the ground.
     #[arg(long, default_value_t = InverseConfig::default().mu)]
     pub mu: f64,
+    /// Directory for a markdown report with PNG plots (torques, ground forces, the residual with
+    /// OpenSim's guideline bands).
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
 }
 
 pub fn run(a: DynamicsArgs) -> CliResult {
@@ -73,6 +78,9 @@ fn run_inverse(a: InverseArgs) -> CliResult {
     bar.finish_and_clear();
     std::fs::write(&a.output, trial.csv())
         .map_err(|e| format!("cannot write {}: {e}", a.output.display()))?;
+    if let Some(dir) = &a.report {
+        write_report(dir, &a.input, &trial)?;
+    }
     let mut out = std::io::stdout().lock();
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&trial.stats)?)?;
@@ -143,4 +151,103 @@ fn print_summary(
         s.time_per_frame_us.median, s.time_per_frame_us.p99
     )?;
     writeln!(out, "  wrote {}", path.display())
+}
+
+/// Markdown and PNG plots: the residual force and moment with OpenSim's guideline bands, the
+/// vertical ground reaction per foot, the sagittal hip, knee and ankle torques of each leg.
+fn write_report(dir: &Path, input: &Path, trial: &InverseTrial) -> CliResult {
+    let (t, f, s) = (&trial.time, &trial.frames, &trial.stats);
+    let g = &s.guidelines;
+    let force = report::over_time(
+        "Residual force at the pelvis",
+        "|F| [N]",
+        vec![
+            report::line(
+                "residual force",
+                t,
+                f.iter().map(|x| x.residual_force.norm()),
+            ),
+            report::level(
+                &format!("5 % of peak external force ({:.1} N)", g.force_band_n),
+                t,
+                g.force_band_n,
+            ),
+            report::level("RRA: good under 10 N", t, 10.0),
+            report::level("RRA: acceptable to 25 N", t, 25.0),
+        ],
+    );
+    let moment = report::over_time(
+        "Residual moment about the pelvis origin",
+        "|M| [N·m]",
+        vec![
+            report::line(
+                "residual moment",
+                t,
+                f.iter().map(|x| x.residual_moment.norm()),
+            ),
+            report::level(
+                &format!(
+                    "1 % of COM height × peak external force ({:.1} N·m)",
+                    g.moment_band_nm
+                ),
+                t,
+                g.moment_band_nm,
+            ),
+            report::level("RRA: acceptable to 75 N·m", t, 75.0),
+        ],
+    );
+    let grf = report::over_time(
+        "Vertical ground reaction",
+        "F_y [N]",
+        vec![
+            report::line("right foot", t, f.iter().map(|x| x.feet[0].force.y)),
+            report::line("left foot", t, f.iter().map(|x| x.feet[1].force.y)),
+        ],
+    );
+    let leg = |side: &str, first: usize| {
+        report::over_time(
+            &format!("Joint torques ({side} leg, sagittal)"),
+            "τ [N·m]",
+            [(first, "ankle"), (first + 1, "knee"), (first + 2, "hip")]
+                .iter()
+                .map(|&(i, n)| {
+                    report::line(&format!("q{} {n}", i + 1), t, f.iter().map(|x| x.tau[i]))
+                })
+                .collect(),
+        )
+    };
+    let met = |b: bool| if b { "met" } else { "**not met**" };
+    let notes = format!(
+        "OpenSim's guidelines on this trial: peak residual force {:.1} N ≤ 5 % of the peak \
+         external force ({:.1} N): {}; peak residual moment {:.1} N·m ≤ 1 % of COM height × peak \
+         external force ({:.1} N·m): {}; RRA checklist: force peak {:?}, force RMS {:?} ({:.1} N), \
+         moment peak {:?}. Frames outside the bands: {} (force), {} (moment) of {}.\n\n",
+        s.residual.force_peak_n,
+        g.force_band_n,
+        met(g.force_within_band),
+        s.residual.moment_peak_nm,
+        g.moment_band_nm,
+        met(g.moment_within_band),
+        g.rra_force_peak,
+        g.rra_force_rms,
+        s.residual.force_rms_n,
+        g.rra_moment_peak,
+        s.frames_outside_bands.force,
+        s.frames_outside_bands.moment,
+        s.frames,
+    );
+    report::write(
+        dir,
+        "inverse_dynamics.md",
+        &format!("Inverse dynamics of {}", input.display()),
+        &serde_json::to_value(s)?,
+        &notes,
+        &[
+            ("residual_force.png", force),
+            ("residual_moment.png", moment),
+            ("ground_force.png", grf),
+            ("torques_right.png", leg("right", 1)),
+            ("torques_left.png", leg("left", 5)),
+        ],
+    )
 }

@@ -17,7 +17,7 @@ use bip_model::{Model, NQ};
 use bip_posture::study::output::{Chart, Series, Style};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::CliResult;
+use super::{CliResult, report};
 
 #[derive(clap::Args)]
 pub struct SimulateArgs {
@@ -334,73 +334,54 @@ fn write_report(
     run: &Run,
     j: &serde_json::Value,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let t: Vec<f64> = run.rows.iter().map(|r| r.time).collect();
-    let line = |label: &str, y: Vec<f64>| Series {
-        label: label.to_string(),
-        points: t.iter().copied().zip(y).collect(),
-        style: Style::Line,
-    };
-    let chart = |title: &str, y_label: &str, series: Vec<Series>| Chart {
-        title: title.to_string(),
-        x_label: "time [s]".to_string(),
-        y_label: y_label.to_string(),
-        log_y: false,
-        series,
-    };
     let joint_names = ["r ankle", "r knee", "r hip", "l ankle", "l knee", "l hip"];
     let joints = [1usize, 2, 3, 5, 6, 7];
-    let err = chart(
+    let err = report::over_time(
         "Tracking error (sagittal joints)",
         "simulated − reference [deg]",
         joints
             .iter()
             .zip(joint_names)
             .map(|(&i, n)| {
-                line(
+                report::line(
                     &format!("q{} {n}", i + 1),
+                    &t,
                     run.rows
                         .iter()
                         .zip(&run.reference)
-                        .map(|(r, q)| (r.q[i] - q[i]).to_degrees())
-                        .collect(),
+                        .map(|(r, q)| (r.q[i] - q[i]).to_degrees()),
                 )
             })
             .collect(),
     );
     // OpenSim's RRA checklist: residual forces peak under 10–25 N (the band's top: 25 N).
-    let band = |v: f64| line("RRA band (25 N)", vec![v; t.len()]);
-    let residual = chart(
+    let residual = report::over_time(
         "Assist (residual) force at the pelvis",
         "|F| [N]",
         vec![
-            line(
+            report::line(
                 "assist force",
-                run.rows.iter().map(|r| r.assist.force.norm()).collect(),
+                &t,
+                run.rows.iter().map(|r| r.assist.force.norm()),
             ),
-            band(25.0),
+            report::level("RRA band (25 N)", &t, 25.0),
         ],
     );
-    let grf = chart(
+    let grf = report::over_time(
         "Vertical ground reaction",
         "F_y [N]",
         vec![
-            line(
-                "right foot",
-                run.rows.iter().map(|r| r.feet[0].force.y).collect(),
-            ),
-            line(
-                "left foot",
-                run.rows.iter().map(|r| r.feet[1].force.y).collect(),
-            ),
+            report::line("right foot", &t, run.rows.iter().map(|r| r.feet[0].force.y)),
+            report::line("left foot", &t, run.rows.iter().map(|r| r.feet[1].force.y)),
         ],
     );
-    let torques = chart(
+    let torques = report::over_time(
         "Joint torques (right leg, sagittal)",
         "τ [N·m]",
         [(1usize, "q2 ankle"), (2, "q3 knee"), (3, "q4 hip")]
             .iter()
-            .map(|&(i, n)| line(n, run.rows.iter().map(|r| r.tau[i]).collect()))
+            .map(|&(i, n)| report::line(n, &t, run.rows.iter().map(|r| r.tau[i])))
             .collect(),
     );
     let path = Chart {
@@ -421,22 +402,18 @@ fn write_report(
             },
         ],
     };
-    let plots = [
-        ("tracking_error.png", err),
-        ("residual.png", residual),
-        ("ground_force.png", grf),
-        ("torques.png", torques),
-        ("pelvis_path.png", path),
-    ];
-    let mut md = format!(
-        "# Simulation of {input}\n\n```json\n{}\n```\n\n",
-        serde_json::to_string_pretty(j)?
-    );
-    for (name, c) in &plots {
-        c.write(&dir.join(name))?;
-        let _ = writeln!(md, "## {}\n\n![{}]({name})\n", c.title, c.title);
-    }
-    let page = dir.join("simulation.md");
-    std::fs::write(&page, md).map_err(|e| format!("cannot write {}: {e}", page.display()))?;
-    Ok(())
+    report::write(
+        dir,
+        "simulation.md",
+        &format!("Simulation of {input}"),
+        j,
+        "",
+        &[
+            ("tracking_error.png", err),
+            ("residual.png", residual),
+            ("ground_force.png", grf),
+            ("torques.png", torques),
+            ("pelvis_path.png", path),
+        ],
+    )
 }

@@ -174,7 +174,7 @@ fn correlation(a: &[f64], b: &[f64]) -> f64 {
 /// OpenSim's subject01 walks on a treadmill: calibrated on its static trial and solved, its
 /// inverse dynamics finds the belt, finds each foot's stance where the force plates say, with a
 /// vertical force that follows theirs, and needs little residual (it needed 902 N RMS when the
-/// stance foot, riding the belt at 1.1 m/s, was taken as sliding).
+/// stance foot, riding the belt at 1.1 m/s, was taken as sliding). Its `--report` is written.
 #[test]
 fn subject01_contacts_follow_its_force_plates() {
     let Some(data) = bip_testkit::shared_data() else {
@@ -215,6 +215,8 @@ fn subject01_contacts_follow_its_force_plates() {
         "-o",
         &path("id.csv"),
         "--json",
+        "--report",
+        &path("report"),
     ]);
     assert!(
         out.status.success(),
@@ -226,6 +228,20 @@ fn subject01_contacts_follow_its_force_plates() {
     assert!((-1.3..-1.0).contains(&belt), "belt {belt} m/s");
     let rms = j["residual"]["force_rms_n"].as_f64().expect("residual RMS");
     assert!(rms < 25.0, "residual force RMS {rms} N");
+    let page = std::fs::read_to_string(path("report/inverse_dynamics.md")).expect("the report");
+    assert!(
+        page.contains("OpenSim's guidelines on this trial"),
+        "{page}"
+    );
+    for png in [
+        "residual_force",
+        "residual_moment",
+        "ground_force",
+        "torques_right",
+    ] {
+        let bytes = std::fs::read(path(&format!("report/{png}.png"))).expect("a plot");
+        assert!(bytes.starts_with(b"\x89PNG") && page.contains(&format!("({png}.png)")));
+    }
 
     let id = std::fs::read_to_string(path("id.csv")).expect("the output");
     let mut lines = id.lines();
