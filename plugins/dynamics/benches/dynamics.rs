@@ -1,6 +1,7 @@
-//! Inverse dynamics figures (docs/performance.md, "Dynamics: inverse"): RNEA, the mass matrix,
-//! forward dynamics, one frame of `dynamics inverse` (RNEA + contacts + residual), and the
-//! contact problem by our NNLS against clarabel (the workspace's interior-point QP solver).
+//! Dynamics figures (docs/performance.md, "Dynamics: inverse" and "Dynamics: simulation"): RNEA,
+//! the mass matrix, forward dynamics, one frame of `dynamics inverse` (RNEA + contacts +
+//! residual), the contact problem by our NNLS against clarabel (the workspace's interior-point QP
+//! solver), and one 1 ms step of the rapier simulation tracking a squat.
 //!
 //! `cargo bench -p bip_dynamics --no-default-features --bench dynamics`
 
@@ -10,13 +11,14 @@ use bip_dynamics::InverseDynamics;
 use bip_dynamics::contact::{ContactConfig, ContactSolver, FrameDynamics, N_EDGES};
 use bip_dynamics::nnls::Nnls;
 use bip_dynamics::rnea::NV;
+use bip_dynamics::sim::{Assist, Reference, SimConfig, Simulation};
 use bip_model::{Model, Q, standing};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::SMatrix;
 
-/// A walking-like state: knees and hips bent, the pelvis moving forward, accelerating.
+/// A walking-like state: knees and hips bent, joints moving, the pelvis accelerating.
 fn state() -> (Q, [f64; NV], [f64; NV]) {
     let mut q = standing();
     let mut qd = [0.0; NV];
@@ -26,7 +28,6 @@ fn state() -> (Q, [f64; NV], [f64; NV]) {
         qd[i] = 0.8 * ((2 * i + 1) as f64).cos();
         qdd[i] = 4.0 * ((3 * i + 2) as f64).sin();
     }
-    qd[15] = 1.2;
     qdd[16] = 0.5;
     (q, qd, qdd)
 }
@@ -38,6 +39,43 @@ fn double_support() -> (Q, [f64; NV], [f64; NV]) {
     qdd[14] = 3.0;
     qdd[12] = -2.0;
     (standing(), [0.0; NV], qdd)
+}
+
+/// A slow squat on flat feet (ankles, knees, hips; the pelvis lowered so the soles stay put),
+/// 100 Hz for 60 s: double support, every corner touching, the assist active.
+fn squat() -> Reference {
+    let n = 6001;
+    let (mut time, mut postures) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for k in 0..n {
+        let t = k as f64 / 100.0;
+        let a = 0.25 * (1.0 - (std::f64::consts::TAU * t / 2.0).cos());
+        let mut q = standing();
+        for (ankle, knee, hip) in [(1, 2, 3), (5, 6, 7)] {
+            q[ankle] = -a;
+            q[knee] = 2.0 * a;
+            q[hip] = -a;
+        }
+        q[16] = 2.0 * 0.41 * (a.cos() - 1.0);
+        time.push(t);
+        postures.push(q);
+    }
+    Reference::new(time, postures).expect("a valid reference")
+}
+
+fn bench_simulation(c: &mut Criterion) {
+    for (name, assist) in [
+        ("simulation step, squat, assist", Assist::Residual),
+        ("simulation step, squat, no assist", Assist::None),
+    ] {
+        let config = SimConfig {
+            assist,
+            snapshot_every: 0,
+            ..SimConfig::default()
+        };
+        let mut sim = Simulation::new(Model::bip2000(), squat(), config).expect("simulable");
+        sim.step_to(0.5);
+        c.bench_function(name, |b| b.iter(|| black_box(sim.step().tau[2])));
+    }
 }
 
 fn bench(c: &mut Criterion) {
@@ -75,6 +113,22 @@ fn bench(c: &mut Criterion) {
 
     let mut solver = ContactSolver::new(&model, ContactConfig::default()).expect("BIP2000 corners");
     let mut out = FrameDynamics::default();
+    solver.solve(&model, &q, &qd, &qdd, &mut out);
+    let touching = out.feet[0].corners + out.feet[1].corners;
+    c.bench_function(
+        &format!("inverse frame, walking state, {touching} corners touching"),
+        |b| {
+            b.iter(|| {
+                solver.solve(
+                    &model,
+                    black_box(&q),
+                    black_box(&qd),
+                    black_box(&qdd),
+                    &mut out,
+                )
+            })
+        },
+    );
     let (q2, qd2, qdd2) = double_support();
     c.bench_function(
         "inverse frame, double support (RNEA + contact NNLS + residual)",
@@ -150,5 +204,5 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+criterion_group!(benches, bench, bench_simulation);
 criterion_main!(benches);

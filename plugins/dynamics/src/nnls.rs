@@ -2,27 +2,34 @@
 //! to x ≥ 0 (some variables may be held at zero), for a matrix C of [`ROWS`] rows and at most `N`
 //! columns, and ε > 0. In normal-equation form this is ½ xᵀHx − gᵀx with H = CᵀC + εI, g = Cᵀb.
 //!
-//! This is Lawson and Hanson's active-set method (Solving Least Squares Problems, 1974, ch. 23):
-//! starting from x = 0, it frees the variable with the largest gradient component, solves the
-//! unconstrained problem on the free (positive) set, and when that solution leaves the orthant
-//! it steps back to the boundary and drops the variables that reached zero.
+//! It is solved in its dual, which has only six unknowns whatever the number of columns: with
+//! x(u) = max(0, Cᵀu), the dual function
 //!
-//! The free set may grow past the six rows (the smallest-force distribution of a double-support
-//! wrench spreads over most of the 32 pyramid edges), so the problem on the set is solved in the
-//! row space, never in the set's n × n normal equations: with C_S the free columns,
-//! `(C_SᵀC_S + εI)⁻¹ C_Sᵀ b = C_Sᵀ (C_S C_Sᵀ + εI)⁻¹ b`, a 6 × 6 Cholesky whatever the set's
-//! size (ε > 0 keeps it definite when the set spans fewer than six directions). The 6 × 6 matrix
-//! gains one rank-one term when a variable is freed and is rebuilt when variables are dropped;
-//! the gradient is `Cᵀ(b − Cx) − εx`. Everything is in fixed-size arrays: `solve` allocates
-//! nothing.
+//! `D(u) = uᵀb − ½ε|u|² − ½ Σᵢ max(0, cᵢᵀu)²`
+//!
+//! is strongly concave and piecewise quadratic, its maximiser u* gives the solution x(u*), and
+//! its gradient is `b − εu − C x(u)` (the primal residual minus εu). A semismooth Newton method
+//! maximises it: each step solves `(εI + C_A C_Aᵀ) Δ = ∇D` (A: the columns with cᵢᵀu > 0), one
+//! 6 × 6 Cholesky, with a backtracking line search, from the answer with every column active;
+//! on a piecewise quadratic it ends when the active set stops changing, usually in a few steps. (Lawson and Hanson's primal active-set
+//! method, used before, frees one variable per step: in double support the smallest-force
+//! distribution spreads over most of the 32 pyramid edges, so it took 30 and more.) At the
+//! answer, `x ≥ 0` and complementarity hold exactly by construction, and the primal gradient
+//! `cᵢᵀ(b − Cx) − εxᵢ` equals `cᵢᵀ∇D` on the positive variables and is at most that on the
+//! others: the stopping test `|∇D| ≤ 1e-10 |b|` is the optimality test (or a full Newton step
+//! that leaves the active set unchanged, which is exact on a piecewise quadratic). Everything is
+//! in fixed-size arrays: `solve` allocates nothing.
 
 /// Rows of C (a wrench: force and moment).
 pub const ROWS: usize = 6;
 
+/// Newton steps at most.
+const MAX_ITERATIONS: usize = 60;
+
 /// Facts about one solve.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct NnlsInfo {
-    /// Variables freed (outer iterations).
+    /// Newton steps taken.
     pub iterations: usize,
     /// Variables positive at the solution.
     pub positive: usize,
@@ -31,33 +38,12 @@ pub struct NnlsInfo {
 }
 
 /// Workspace of the solver for up to `N` variables.
-#[derive(Clone, Debug)]
-pub struct Nnls<const N: usize> {
-    /// Free variables, in the order they were freed; `set[..n_set]` is valid.
-    set: [usize; N],
-    n_set: usize,
-    /// `C_S C_Sᵀ + εI` of the free set, and its lower Cholesky factor.
-    m: [[f64; ROWS]; ROWS],
-    chol: [[f64; ROWS]; ROWS],
-    /// The solution on the free set (compact indices).
-    z: [f64; N],
-}
-
-impl<const N: usize> Default for Nnls<N> {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+#[derive(Clone, Debug, Default)]
+pub struct Nnls<const N: usize>;
 
 impl<const N: usize> Nnls<N> {
     pub fn new() -> Self {
-        Self {
-            set: [0; N],
-            n_set: 0,
-            m: [[0.0; ROWS]; ROWS],
-            chol: [[0.0; ROWS]; ROWS],
-            z: [0.0; N],
-        }
+        Self
     }
 
     /// Solves for the variables with `allowed[i]` (the others are 0), column `i` of C being
@@ -70,166 +56,158 @@ impl<const N: usize> Nnls<N> {
         allowed: &[bool; N],
         x: &mut [f64; N],
     ) -> NnlsInfo {
-        x.fill(0.0);
-        self.n_set = 0;
-        self.rebuild(c, eps);
-        let scale = (0..N)
-            .filter(|&i| allowed[i])
-            .fold(0.0f64, |m, i| m.max(dot(&c[i], b).abs()))
-            .max(f64::MIN_POSITIVE);
-        let tol = 1e-11 * scale;
+        let tol = 1e-10 * norm(b).max(f64::MIN_POSITIVE);
+        // Start from every allowed column active: u = (εI + C Cᵀ)⁻¹ b, the unconstrained
+        // least-squares answer (from u = 0 the first step would be b/ε, far out).
+        let mut u =
+            cholesky_solve(&normal_matrix(c, eps, |i| allowed[i]), b).unwrap_or([0.0; ROWS]);
         let mut info = NnlsInfo::default();
-        let max_iterations = 3 * N + 10;
+        let mut value = dual(c, b, eps, allowed, &u, x);
         loop {
-            // Residual r = b − Cx, then the best gradient component cᵢᵀr − εxᵢ off the set
-            // (variables off the set are at zero).
-            let mut r = *b;
-            for &i in &self.set[..self.n_set] {
-                for (rk, ck) in r.iter_mut().zip(&c[i]) {
-                    *rk -= ck * x[i];
-                }
-            }
-            let mut best: Option<(usize, f64)> = None;
-            for i in (0..N).filter(|&i| allowed[i] && x[i] == 0.0) {
-                let w = dot(&c[i], &r);
-                if w > tol && best.is_none_or(|(_, bw)| w > bw) && !self.in_set(i) {
-                    best = Some((i, w));
-                }
-            }
-            let Some((j, _)) = best else {
+            let grad = gradient(c, b, eps, allowed, &u, x);
+            if norm(&grad) <= tol {
                 info.converged = true;
                 break;
-            };
-            if info.iterations == max_iterations {
+            }
+            if info.iterations == MAX_ITERATIONS {
                 break;
             }
             info.iterations += 1;
-            self.set[self.n_set] = j;
-            self.n_set += 1;
-            add_outer(&mut self.m, &c[j]);
-            loop {
-                if !self.solve_on_set(c, b) {
-                    // Not definite (ε too small for the input): drop the newcomer and stop.
-                    self.n_set -= 1;
-                    self.rebuild(c, eps);
-                    info.converged = false;
-                    return self.finish(x, info);
+            // Newton direction on the active columns (x > 0 there).
+            let Some(step) = cholesky_solve(&normal_matrix(c, eps, |i| x[i] > 0.0), &grad) else {
+                break; // not definite: ε too small for the input
+            };
+            // Backtracking (Armijo) on the concave dual.
+            let was_active: [bool; N] = std::array::from_fn(|i| x[i] > 0.0);
+            let slope = dot(&grad, &step);
+            let mut t = 1.0;
+            let trial = loop {
+                let mut v = u;
+                for (vk, sk) in v.iter_mut().zip(&step) {
+                    *vk += t * sk;
                 }
-                if (0..self.n_set).all(|a| self.z[a] > 0.0) {
-                    for a in 0..self.n_set {
-                        x[self.set[a]] = self.z[a];
-                    }
-                    break;
+                let d = dual(c, b, eps, allowed, &v, x);
+                if d >= value + 1e-4 * t * slope || t < 1e-10 {
+                    value = d;
+                    break v;
                 }
-                // Step from x toward z until the first free variable reaches zero; drop it
-                // (and any other that reached zero).
-                let (mut alpha, mut blocking) = (f64::INFINITY, 0);
-                for a in 0..self.n_set {
-                    let (xi, zi) = (x[self.set[a]], self.z[a]);
-                    if zi <= 0.0 {
-                        let r = if xi - zi > 0.0 { xi / (xi - zi) } else { 0.0 };
-                        if r < alpha {
-                            (alpha, blocking) = (r, a);
-                        }
-                    }
-                }
-                let mut xmax = 0.0f64;
-                for a in 0..self.n_set {
-                    let i = self.set[a];
-                    x[i] += alpha * (self.z[a] - x[i]);
-                    xmax = xmax.max(x[i]);
-                }
-                let zero = 1e-13 * xmax;
-                let mut kept = 0;
-                for a in 0..self.n_set {
-                    let i = self.set[a];
-                    if a != blocking && x[i] > zero {
-                        self.set[kept] = i;
-                        kept += 1;
-                    } else {
-                        x[i] = 0.0;
-                    }
-                }
-                self.n_set = kept;
-                self.rebuild(c, eps);
-                if kept == 0 {
-                    break;
-                }
+                t *= 0.5;
+            };
+            u = trial;
+            // A full step on an unchanged active set lands on the maximiser of that quadratic
+            // piece, which is D's: done (to rounding, which may keep |∇D| above `tol` when
+            // b is far outside the cone of the columns and u is large).
+            if t == 1.0 && (0..N).all(|i| (x[i] > 0.0) == was_active[i]) {
+                info.converged = true;
+                break;
             }
         }
-        self.finish(x, info)
-    }
-
-    fn in_set(&self, i: usize) -> bool {
-        self.set[..self.n_set].contains(&i)
-    }
-
-    fn finish(&self, x: &[f64; N], mut info: NnlsInfo) -> NnlsInfo {
+        dual(c, b, eps, allowed, &u, x); // x = x(u)
         info.positive = x.iter().filter(|&&v| v > 0.0).count();
         info
     }
+}
 
-    /// `m = C_S C_Sᵀ + εI` of the current set.
-    fn rebuild(&mut self, c: &[[f64; ROWS]; N], eps: f64) {
-        self.m = [[0.0; ROWS]; ROWS];
-        for (k, row) in self.m.iter_mut().enumerate() {
-            row[k] = eps;
-        }
-        for &i in &self.set[..self.n_set] {
-            add_outer(&mut self.m, &c[i]);
+/// D(u), leaving x(u) in `x`.
+fn dual<const N: usize>(
+    c: &[[f64; ROWS]; N],
+    b: &[f64; ROWS],
+    eps: f64,
+    allowed: &[bool; N],
+    u: &[f64; ROWS],
+    x: &mut [f64; N],
+) -> f64 {
+    let mut d = dot(u, b) - 0.5 * eps * dot(u, u);
+    for i in 0..N {
+        x[i] = if allowed[i] {
+            dot(&c[i], u).max(0.0)
+        } else {
+            0.0
+        };
+        d -= 0.5 * x[i] * x[i];
+    }
+    d
+}
+
+/// ∇D(u) = b − εu − C x(u), for the `x` of [`dual`] at the same `u`.
+fn gradient<const N: usize>(
+    c: &[[f64; ROWS]; N],
+    b: &[f64; ROWS],
+    eps: f64,
+    allowed: &[bool; N],
+    u: &[f64; ROWS],
+    x: &[f64; N],
+) -> [f64; ROWS] {
+    let mut g: [f64; ROWS] = std::array::from_fn(|k| b[k] - eps * u[k]);
+    for i in (0..N).filter(|&i| allowed[i] && x[i] > 0.0) {
+        for (gk, ck) in g.iter_mut().zip(&c[i]) {
+            *gk -= ck * x[i];
         }
     }
+    g
+}
 
-    /// z = C_Sᵀ (C_S C_Sᵀ + εI)⁻¹ b on the current set; false if a pivot is not positive.
-    fn solve_on_set(&mut self, c: &[[f64; ROWS]; N], b: &[f64; ROWS]) -> bool {
-        let l = &mut self.chol;
-        for a in 0..ROWS {
-            for k in 0..=a {
-                let mut s = self.m[a][k];
-                for p in 0..k {
-                    s -= l[a][p] * l[k][p];
-                }
-                if a == k {
-                    if !(s > 0.0) {
-                        return false;
-                    }
-                    l[a][a] = s.sqrt();
-                } else {
-                    l[a][k] = s / l[k][k];
-                }
-            }
-        }
-        let mut y = *b;
-        for a in 0..ROWS {
-            for p in 0..a {
-                y[a] -= l[a][p] * y[p];
-            }
-            y[a] /= l[a][a];
-        }
-        for a in (0..ROWS).rev() {
-            for p in a + 1..ROWS {
-                y[a] -= l[p][a] * y[p];
-            }
-            y[a] /= l[a][a];
-        }
-        for a in 0..self.n_set {
-            self.z[a] = dot(&c[self.set[a]], &y);
-        }
-        true
+/// `εI + Σ cᵢcᵢᵀ` over the columns `i` with `take(i)`.
+fn normal_matrix<const N: usize>(
+    c: &[[f64; ROWS]; N],
+    eps: f64,
+    take: impl Fn(usize) -> bool,
+) -> [[f64; ROWS]; ROWS] {
+    let mut m = [[0.0; ROWS]; ROWS];
+    for (k, row) in m.iter_mut().enumerate() {
+        row[k] = eps;
     }
+    for i in (0..N).filter(|&i| take(i)) {
+        for a in 0..ROWS {
+            for k in 0..ROWS {
+                m[a][k] += c[i][a] * c[i][k];
+            }
+        }
+    }
+    m
+}
+
+/// Solves `m z = r` for a symmetric `m` by Cholesky; `None` if a pivot is not positive.
+fn cholesky_solve(m: &[[f64; ROWS]; ROWS], r: &[f64; ROWS]) -> Option<[f64; ROWS]> {
+    let mut l = [[0.0; ROWS]; ROWS];
+    for a in 0..ROWS {
+        for k in 0..=a {
+            let mut s = m[a][k];
+            for p in 0..k {
+                s -= l[a][p] * l[k][p];
+            }
+            if a == k {
+                if !(s > 0.0) {
+                    return None;
+                }
+                l[a][a] = s.sqrt();
+            } else {
+                l[a][k] = s / l[k][k];
+            }
+        }
+    }
+    let mut z = *r;
+    for a in 0..ROWS {
+        for p in 0..a {
+            z[a] -= l[a][p] * z[p];
+        }
+        z[a] /= l[a][a];
+    }
+    for a in (0..ROWS).rev() {
+        for p in a + 1..ROWS {
+            z[a] -= l[p][a] * z[p];
+        }
+        z[a] /= l[a][a];
+    }
+    Some(z)
 }
 
 fn dot(a: &[f64; ROWS], b: &[f64; ROWS]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// `m += v vᵀ` (both triangles).
-fn add_outer(m: &mut [[f64; ROWS]; ROWS], v: &[f64; ROWS]) {
-    for a in 0..ROWS {
-        for k in 0..ROWS {
-            m[a][k] += v[a] * v[k];
-        }
-    }
+fn norm(a: &[f64; ROWS]) -> f64 {
+    dot(a, a).sqrt()
 }
 
 #[cfg(test)]
@@ -295,8 +273,7 @@ mod tests {
                 }
             }
         }
-        // Some solutions have more positive variables than rows: the row-space solve is used
-        // past six.
+        // Some solutions have more positive variables than C has rows (double support's case).
         assert!(largest_set > ROWS, "{largest_set}");
     }
 }
