@@ -97,7 +97,7 @@ fn simulate_rejects_bad_input_with_one_line() {
         (
             "corrupt.c3d",
             (0..4096u32)
-                .map(|i| (i * 2_654_435_761 >> 13) as u8)
+                .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
                 .collect(),
             "",
         ),

@@ -172,12 +172,9 @@ fn cholesky_solve(m: &[[f64; ROWS]; ROWS], r: &[f64; ROWS]) -> Option<[f64; ROWS
     let mut l = [[0.0; ROWS]; ROWS];
     for a in 0..ROWS {
         for k in 0..=a {
-            let mut s = m[a][k];
-            for p in 0..k {
-                s -= l[a][p] * l[k][p];
-            }
+            let s = m[a][k] - dot_k(&l[a], &l[k], k);
             if a == k {
-                if !(s > 0.0) {
+                if s.is_nan() || s <= 0.0 {
                     return None;
                 }
                 l[a][a] = s.sqrt();
@@ -204,6 +201,11 @@ fn cholesky_solve(m: &[[f64; ROWS]; ROWS], r: &[f64; ROWS]) -> Option<[f64; ROWS
 
 fn dot(a: &[f64; ROWS], b: &[f64; ROWS]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The dot product of the first `k` entries.
+fn dot_k(a: &[f64; ROWS], b: &[f64; ROWS], k: usize) -> f64 {
+    a[..k].iter().zip(&b[..k]).map(|(x, y)| x * y).sum()
 }
 
 fn norm(a: &[f64; ROWS]) -> f64 {

@@ -437,7 +437,7 @@ impl Simulation {
 
     fn cache_snapshot(&mut self) {
         let every = self.config.snapshot_every as u64;
-        if every == 0 || self.steps_since_origin % every != 0 {
+        if every == 0 || !self.steps_since_origin.is_multiple_of(every) {
             return;
         }
         if self
