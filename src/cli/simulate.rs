@@ -8,6 +8,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use bip_dynamics::ground::Ground;
 use bip_dynamics::series::DEFAULT_CUTOFF_HZ;
 use bip_dynamics::sim::{
     Assist, EventKind, Reference, RunMetrics, RunSummary, SimConfig, SimState, Simulation,
@@ -16,7 +17,7 @@ use bip_model::{Model, NQ};
 use bip_posture::study::output::{Chart, Series, Style};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::CliResult;
+use super::{CliResult, report};
 
 #[derive(clap::Args)]
 pub struct SimulateArgs {
@@ -70,9 +71,19 @@ struct Run {
 pub fn run(a: SimulateArgs) -> CliResult {
     let input = a.input.display().to_string();
     let series = super::dynamics::load_postures(&a.input)?;
-    let motion = series
+    let mut motion = series
         .motion(a.cutoff)
         .map_err(|e| format!("{input}: {e}"))?;
+    // A treadmill trial is simulated on still ground, in the belt's frame (same forces).
+    let model = Model::bip2000();
+    let ground = Ground::estimate(&model, &motion).map_err(|e| format!("{input}: {e}"))?;
+    if ground.is_moving() {
+        let [vx, vz] = ground.velocity_m_s;
+        eprintln!(
+            "{input}: a treadmill trial (belt at ({vx:.2}, {vz:.2}) m/s): simulated in the belt's frame, the pelvis advancing at the belt's speed"
+        );
+        ground.to_belt_frame(&mut motion);
+    }
     let reference = Reference::with_derivatives(motion.time, motion.q, motion.qd, motion.qdd)
         .map_err(|e| format!("{input}: {e}"))?;
     let config = SimConfig {
@@ -86,7 +97,7 @@ pub fn run(a: SimulateArgs) -> CliResult {
         snapshot_every: a.snapshot_every,
         ..SimConfig::default()
     };
-    let sim = Simulation::new(Model::bip2000(), reference, config)?;
+    let sim = Simulation::new(model, reference, config)?;
     let run = simulate(sim, !a.json)?;
     if let Some(path) = &a.output {
         std::fs::write(path, csv_text(&run.rows))
@@ -323,73 +334,54 @@ fn write_report(
     run: &Run,
     j: &serde_json::Value,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let t: Vec<f64> = run.rows.iter().map(|r| r.time).collect();
-    let line = |label: &str, y: Vec<f64>| Series {
-        label: label.to_string(),
-        points: t.iter().copied().zip(y).collect(),
-        style: Style::Line,
-    };
-    let chart = |title: &str, y_label: &str, series: Vec<Series>| Chart {
-        title: title.to_string(),
-        x_label: "time [s]".to_string(),
-        y_label: y_label.to_string(),
-        log_y: false,
-        series,
-    };
     let joint_names = ["r ankle", "r knee", "r hip", "l ankle", "l knee", "l hip"];
     let joints = [1usize, 2, 3, 5, 6, 7];
-    let err = chart(
+    let err = report::over_time(
         "Tracking error (sagittal joints)",
         "simulated − reference [deg]",
         joints
             .iter()
             .zip(joint_names)
             .map(|(&i, n)| {
-                line(
+                report::line(
                     &format!("q{} {n}", i + 1),
+                    &t,
                     run.rows
                         .iter()
                         .zip(&run.reference)
-                        .map(|(r, q)| (r.q[i] - q[i]).to_degrees())
-                        .collect(),
+                        .map(|(r, q)| (r.q[i] - q[i]).to_degrees()),
                 )
             })
             .collect(),
     );
     // OpenSim's RRA checklist: residual forces peak under 10–25 N (the band's top: 25 N).
-    let band = |v: f64| line("RRA band (25 N)", vec![v; t.len()]);
-    let residual = chart(
+    let residual = report::over_time(
         "Assist (residual) force at the pelvis",
         "|F| [N]",
         vec![
-            line(
+            report::line(
                 "assist force",
-                run.rows.iter().map(|r| r.assist.force.norm()).collect(),
+                &t,
+                run.rows.iter().map(|r| r.assist.force.norm()),
             ),
-            band(25.0),
+            report::level("RRA band (25 N)", &t, 25.0),
         ],
     );
-    let grf = chart(
+    let grf = report::over_time(
         "Vertical ground reaction",
         "F_y [N]",
         vec![
-            line(
-                "right foot",
-                run.rows.iter().map(|r| r.feet[0].force.y).collect(),
-            ),
-            line(
-                "left foot",
-                run.rows.iter().map(|r| r.feet[1].force.y).collect(),
-            ),
+            report::line("right foot", &t, run.rows.iter().map(|r| r.feet[0].force.y)),
+            report::line("left foot", &t, run.rows.iter().map(|r| r.feet[1].force.y)),
         ],
     );
-    let torques = chart(
+    let torques = report::over_time(
         "Joint torques (right leg, sagittal)",
         "τ [N·m]",
         [(1usize, "q2 ankle"), (2, "q3 knee"), (3, "q4 hip")]
             .iter()
-            .map(|&(i, n)| line(n, run.rows.iter().map(|r| r.tau[i]).collect()))
+            .map(|&(i, n)| report::line(n, &t, run.rows.iter().map(|r| r.tau[i])))
             .collect(),
     );
     let path = Chart {
@@ -410,22 +402,18 @@ fn write_report(
             },
         ],
     };
-    let plots = [
-        ("tracking_error.png", err),
-        ("residual.png", residual),
-        ("ground_force.png", grf),
-        ("torques.png", torques),
-        ("pelvis_path.png", path),
-    ];
-    let mut md = format!(
-        "# Simulation of {input}\n\n```json\n{}\n```\n\n",
-        serde_json::to_string_pretty(j)?
-    );
-    for (name, c) in &plots {
-        c.write(&dir.join(name))?;
-        let _ = writeln!(md, "## {}\n\n![{}]({name})\n", c.title, c.title);
-    }
-    let page = dir.join("simulation.md");
-    std::fs::write(&page, md).map_err(|e| format!("cannot write {}: {e}", page.display()))?;
-    Ok(())
+    report::write(
+        dir,
+        "simulation.md",
+        &format!("Simulation of {input}"),
+        j,
+        "",
+        &[
+            ("tracking_error.png", err),
+            ("residual.png", residual),
+            ("ground_force.png", grf),
+            ("torques.png", torques),
+            ("pelvis_path.png", path),
+        ],
+    )
 }

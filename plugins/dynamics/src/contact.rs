@@ -6,7 +6,8 @@
 //!    origin, world axes) that the motion needs from outside.
 //! 2. A sole corner (tags T01–T04 right, T11–T14 left) touches the ground when it is at most
 //!    [`ContactConfig::height_m`] above the ground plane `y = ground_y` and moves slower than
-//!    [`ContactConfig::speed_m_s`].
+//!    [`ContactConfig::speed_m_s`] relative to the ground's surface (a treadmill belt moves:
+//!    [`crate::ground`]).
 //! 3. Each touching corner carries a force inside a **linearized friction cone**: the pyramid
 //!    `|f_x|, |f_z| ≤ μ/√2 · f_y` inscribed in the cone `|f_t| ≤ μ f_y` (so it never exceeds the
 //!    true friction; it loses at most 29 % of it along the diagonals), written as a non-negative
@@ -14,8 +15,9 @@
 //!    sole (the convex hull of the touching corners) follow from this corner model.
 //! 4. The edge magnitudes β ≥ 0 minimise `|W − Cβ|² + ε|β|²` (C maps them to the wrench at the
 //!    pelvis origin; forces in N and moments in N·m weigh the same, a 1 m lever;
-//!    ε = [`REGULARIZATION`] × the largest diagonal of CᵀC picks the smallest forces where several
-//!    distributions explain W, e.g. in double support), solved by [`crate::nnls`].
+//!    ε = [`REGULARIZATION`] × the largest squared column norm of C picks the smallest forces
+//!    where several distributions explain W, e.g. in double support), solved by [`crate::nnls`]
+//!    directly on the 6 × 32 matrix C (never its 32 × 32 normal equations).
 //! 5. Residual = `W − Cβ`. Joint torques = inverse dynamics minus `Jᵀf` of every corner force;
 //!    their pelvis entries τ16..τ21 are then the residual as generalized forces.
 //!
@@ -28,7 +30,7 @@
 use bip_model::{BodyPoint, Data, Model, Q};
 use nalgebra::Vector3;
 
-use crate::nnls::{Nnls, NnlsInfo};
+use crate::nnls::{Nnls, NnlsInfo, ROWS};
 use crate::rnea::{InverseDynamics, NV};
 
 /// Sole corner tags, right foot then left (T01–T04, T11–T14).
@@ -57,6 +59,8 @@ pub struct ContactConfig {
     pub speed_m_s: f64,
     /// Height of the ground plane [m] (world Y).
     pub ground_y: f64,
+    /// Velocity of the ground's surface [m/s], world X and Z (a treadmill belt; zero overground).
+    pub ground_velocity: [f64; 2],
 }
 
 impl Default for ContactConfig {
@@ -70,6 +74,7 @@ impl Default for ContactConfig {
             height_m: 0.03,
             speed_m_s: 1.0,
             ground_y: 0.0,
+            ground_velocity: [0.0; 2],
         }
     }
 }
@@ -79,7 +84,7 @@ impl Default for ContactConfig {
 pub enum ContactError {
     #[error("the model has no sole corner tag {0}")]
     MissingTag(&'static str),
-    #[error("{name} = {value} must be a finite number ≥ 0")]
+    #[error("{name} = {value} must be a finite number (≥ 0 for μ and the thresholds)")]
     BadSetting { name: &'static str, value: f64 },
 }
 
@@ -123,12 +128,48 @@ pub struct ContactSolver {
     /// Edge directions (unit normal component) of the friction pyramid.
     edges: [Vector3<f64>; EDGES],
     nnls: Nnls<N_EDGES>,
-    /// Wrench of each edge at the pelvis origin: (force, moment).
-    columns: [[f64; 6]; N_EDGES],
-    h: [[f64; N_EDGES]; N_EDGES],
-    g: [f64; N_EDGES],
-    allowed: [bool; N_EDGES],
-    beta: [f64; N_EDGES],
+    /// The last frame's contact problem and its solution.
+    problem: ContactProblem,
+}
+
+/// One frame's contact problem: minimise `|W − Cβ|² + ε|β|²` over β ≥ 0 on the allowed edges
+/// (edge `4k + e` is edge `e` of corner `k`), and its solution; for benchmarks and oracles.
+#[derive(Clone, Debug)]
+pub struct ContactProblem {
+    /// Columns of C: the wrench of each edge at the pelvis origin (force, moment).
+    pub columns: [[f64; ROWS]; N_EDGES],
+    /// W: the wrench the motion needs (force, moment).
+    pub wrench: [f64; ROWS],
+    /// ε.
+    pub eps: f64,
+    /// The edges of touching corners.
+    pub allowed: [bool; N_EDGES],
+    /// β.
+    pub beta: [f64; N_EDGES],
+}
+
+impl ContactProblem {
+    /// The normal equations ½ βᵀHβ − gᵀβ of the problem on the allowed edges: H = CᵀC + εI and
+    /// g = CᵀW (rows and columns of other edges are zero).
+    pub fn normal_equations(&self) -> ([[f64; N_EDGES]; N_EDGES], [f64; N_EDGES]) {
+        let on = |a: usize| self.allowed[a];
+        let h = std::array::from_fn(|a| {
+            std::array::from_fn(|b| match (on(a) && on(b), a == b) {
+                (false, _) => 0.0,
+                (true, diag) => {
+                    dot6(&self.columns[a], &self.columns[b]) + if diag { self.eps } else { 0.0 }
+                }
+            })
+        });
+        let g = std::array::from_fn(|a| {
+            if on(a) {
+                dot6(&self.columns[a], &self.wrench)
+            } else {
+                0.0
+            }
+        });
+        (h, g)
+    }
 }
 
 impl ContactSolver {
@@ -143,11 +184,14 @@ impl ContactSolver {
                 return Err(ContactError::BadSetting { name, value });
             }
         }
-        if !cfg.ground_y.is_finite() {
-            return Err(ContactError::BadSetting {
-                name: "ground height",
-                value: cfg.ground_y,
-            });
+        for (name, value) in [
+            ("ground height", cfg.ground_y),
+            ("ground velocity x", cfg.ground_velocity[0]),
+            ("ground velocity z", cfg.ground_velocity[1]),
+        ] {
+            if !value.is_finite() {
+                return Err(ContactError::BadSetting { name, value });
+            }
         }
         let mut corners = [model.tag_point(0); 8];
         for (c, name) in corners.iter_mut().zip(CORNER_TAGS) {
@@ -169,11 +213,13 @@ impl ContactSolver {
                 Vector3::new(-t, 1.0, -t),
             ],
             nnls: Nnls::new(),
-            columns: [[0.0; 6]; N_EDGES],
-            h: [[0.0; N_EDGES]; N_EDGES],
-            g: [0.0; N_EDGES],
-            allowed: [false; N_EDGES],
-            beta: [0.0; N_EDGES],
+            problem: ContactProblem {
+                columns: [[0.0; ROWS]; N_EDGES],
+                wrench: [0.0; ROWS],
+                eps: 0.0,
+                allowed: [false; N_EDGES],
+                beta: [0.0; N_EDGES],
+            },
         })
     }
 
@@ -187,17 +233,9 @@ impl ContactSolver {
         &self.id
     }
 
-    /// The last frame's contact problem: minimise ½ βᵀHβ − gᵀβ over β ≥ 0 on the allowed edges
-    /// (edge `4k + e` is edge `e` of corner `k`), and its solution; for benchmarks and oracles.
-    pub fn last_problem(
-        &self,
-    ) -> (
-        &[[f64; N_EDGES]; N_EDGES],
-        &[f64; N_EDGES],
-        &[bool; N_EDGES],
-        &[f64; N_EDGES],
-    ) {
-        (&self.h, &self.g, &self.allowed, &self.beta)
+    /// The last frame's contact problem and its solution.
+    pub fn last_problem(&self) -> &ContactProblem {
+        &self.problem
     }
 
     /// World positions of the eight sole corners at `q` (right T01–T04, left T11–T14), with
@@ -221,46 +259,35 @@ impl ContactSolver {
         self.id.rnea(model, q, qd, qdd, &mut tau);
         let (wf, wm) = self.id.base_wrench();
         let origin = self.id.data().frame_origin(self.id.base_frame());
-        let wrench = [wf.x, wf.y, wf.z, wm.x, wm.y, wm.z];
+        let p = &mut self.problem;
+        p.wrench = [wf.x, wf.y, wf.z, wm.x, wm.y, wm.z];
 
         // Touching corners and the wrench of each of their pyramid edges.
         let mut touching = [false; 8];
         let mut points = [Vector3::zeros(); 8];
-        let allowed = &mut self.allowed;
+        let mut col_max = 0.0f64;
+        let [gx, gz] = self.cfg.ground_velocity;
+        let ground_velocity = Vector3::new(gx, 0.0, gz);
         for (k, c) in self.corners.iter().enumerate() {
-            let p = model.point_position(self.id.data(), q, c).coords;
-            let v = self.id.point_velocity(c.frame, &p);
-            points[k] = p;
+            let pos = model.point_position(self.id.data(), q, c).coords;
+            let v = self.id.point_velocity(c.frame, &pos) - ground_velocity;
+            points[k] = pos;
             touching[k] =
-                p.y - self.cfg.ground_y <= self.cfg.height_m && v.norm() <= self.cfg.speed_m_s;
+                pos.y - self.cfg.ground_y <= self.cfg.height_m && v.norm() <= self.cfg.speed_m_s;
             for (e, u) in self.edges.iter().enumerate() {
-                let m = (p - origin).cross(u);
-                self.columns[k * EDGES + e] = [u.x, u.y, u.z, m.x, m.y, m.z];
-                allowed[k * EDGES + e] = touching[k];
-            }
-        }
-        // Normal equations on the allowed edges.
-        let mut diag_max = 0.0f64;
-        for a in 0..N_EDGES {
-            self.g[a] = 0.0;
-            if !allowed[a] {
-                continue;
-            }
-            self.g[a] = dot6(&self.columns[a], &wrench);
-            for b in 0..=a {
-                if allowed[b] {
-                    let v = dot6(&self.columns[a], &self.columns[b]);
-                    self.h[a][b] = v;
-                    self.h[b][a] = v;
+                let m = (pos - origin).cross(u);
+                let col = [u.x, u.y, u.z, m.x, m.y, m.z];
+                p.columns[k * EDGES + e] = col;
+                p.allowed[k * EDGES + e] = touching[k];
+                if touching[k] {
+                    col_max = col_max.max(dot6(&col, &col));
                 }
             }
-            diag_max = diag_max.max(self.h[a][a]);
         }
-        let eps = REGULARIZATION * diag_max;
-        for a in (0..N_EDGES).filter(|&a| allowed[a]) {
-            self.h[a][a] += eps;
-        }
-        out.solver = self.nnls.solve(&self.h, &self.g, allowed, &mut self.beta);
+        p.eps = REGULARIZATION * col_max;
+        out.solver = self
+            .nnls
+            .solve(&p.columns, &p.wrench, p.eps, &p.allowed, &mut p.beta);
 
         // Corner forces: per foot, into the torques, out of the residual.
         let mut supplied = [0.0; 6];
@@ -275,9 +302,12 @@ impl ContactSolver {
                 foot.corners += 1;
                 let mut f = Vector3::zeros();
                 for e in 0..EDGES {
-                    let b = self.beta[k * EDGES + e];
+                    let b = self.problem.beta[k * EDGES + e];
                     f += self.edges[e] * b;
-                    for (s, c) in supplied.iter_mut().zip(&self.columns[k * EDGES + e]) {
+                    for (s, c) in supplied
+                        .iter_mut()
+                        .zip(&self.problem.columns[k * EDGES + e])
+                    {
                         *s += c * b;
                     }
                 }
@@ -361,6 +391,27 @@ mod tests {
         assert_eq!([out.feet[0].corners, out.feet[1].corners], [0, 0]);
         assert!((out.residual_force.y - model.total_mass() * 9.81).abs() < 1e-9);
         assert!(out.feet[0].cop.is_none());
+    }
+
+    #[test]
+    fn on_a_belt_contacts_are_judged_relative_to_it() {
+        // Standing on a treadmill belt at 1.1 m/s: the whole robot rides backward with it.
+        let model = Model::bip2000();
+        let mut qd = [0.0; NV];
+        qd[15] = -1.1;
+        let mut out = FrameDynamics::default();
+        let still = ContactConfig::default();
+        let mut solver = ContactSolver::new(&model, still).unwrap();
+        solver.solve(&model, &standing(), &qd, &[0.0; NV], &mut out);
+        assert_eq!([out.feet[0].corners, out.feet[1].corners], [0, 0]);
+        let belt = ContactConfig {
+            ground_velocity: [-1.1, 0.0],
+            ..still
+        };
+        let mut solver = ContactSolver::new(&model, belt).unwrap();
+        solver.solve(&model, &standing(), &qd, &[0.0; NV], &mut out);
+        assert_eq!([out.feet[0].corners, out.feet[1].corners], [4, 4]);
+        assert!(out.residual_force.norm() < 1e-3, "{out:?}");
     }
 
     #[test]

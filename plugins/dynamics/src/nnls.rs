@@ -1,20 +1,35 @@
-//! Non-negative least squares in normal-equation form: minimise ½ xᵀHx − gᵀx subject to x ≥ 0
-//! (some variables may be held at zero), for H symmetric positive definite and at most `N`
-//! variables.
+//! Non-negative least squares with a small Tikhonov term: minimise ½|b − Cx|² + ½ε|x|² subject
+//! to x ≥ 0 (some variables may be held at zero), for a matrix C of [`ROWS`] rows and at most `N`
+//! columns, and ε > 0. In normal-equation form this is ½ xᵀHx − gᵀx with H = CᵀC + εI, g = Cᵀb.
 //!
-//! This is Lawson and Hanson's active-set method (Solving Least Squares Problems, 1974, ch. 23):
-//! starting from x = 0, it frees the variable with the largest gradient component, solves the
-//! unconstrained problem on the free (positive) set by Cholesky (freeing a variable appends one
-//! row to the factor), and when that solution leaves the
-//! orthant it steps back to the boundary and drops the variables that reached zero. For contact
-//! forces the free set stays small (a wrench has six components), so each factorisation is tiny;
-//! that is why it is used here rather than a general box-QP that factors every variable off its
-//! bound. Everything is in fixed-size arrays: `solve` allocates nothing.
+//! It is solved in its dual, which has only six unknowns whatever the number of columns: with
+//! x(u) = max(0, Cᵀu), the dual function
+//!
+//! `D(u) = uᵀb − ½ε|u|² − ½ Σᵢ max(0, cᵢᵀu)²`
+//!
+//! is strongly concave and piecewise quadratic, its maximiser u* gives the solution x(u*), and
+//! its gradient is `b − εu − C x(u)` (the primal residual minus εu). A semismooth Newton method
+//! maximises it: each step solves `(εI + C_A C_Aᵀ) Δ = ∇D` (A: the columns with cᵢᵀu > 0), one
+//! 6 × 6 Cholesky, with a backtracking line search, from the answer with every column active;
+//! on a piecewise quadratic it ends when the active set stops changing, usually in a few steps. (Lawson and Hanson's primal active-set
+//! method, used before, frees one variable per step: in double support the smallest-force
+//! distribution spreads over most of the 32 pyramid edges, so it took 30 and more.) At the
+//! answer, `x ≥ 0` and complementarity hold exactly by construction, and the primal gradient
+//! `cᵢᵀ(b − Cx) − εxᵢ` equals `cᵢᵀ∇D` on the positive variables and is at most that on the
+//! others: the stopping test `|∇D| ≤ 1e-10 |b|` is the optimality test (or a full Newton step
+//! that leaves the active set unchanged, which is exact on a piecewise quadratic). Everything is
+//! in fixed-size arrays: `solve` allocates nothing.
+
+/// Rows of C (a wrench: force and moment).
+pub const ROWS: usize = 6;
+
+/// Newton steps at most.
+const MAX_ITERATIONS: usize = 60;
 
 /// Facts about one solve.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct NnlsInfo {
-    /// Variables freed (outer iterations).
+    /// Newton steps taken.
     pub iterations: usize,
     /// Variables positive at the solution.
     pub positive: usize,
@@ -23,170 +38,178 @@ pub struct NnlsInfo {
 }
 
 /// Workspace of the solver for up to `N` variables.
-#[derive(Clone, Debug)]
-pub struct Nnls<const N: usize> {
-    /// Free variables, in the order they were freed; `set[..n_set]` is valid.
-    set: [usize; N],
-    n_set: usize,
-    /// Lower Cholesky factor of H on the free set (compact indices, row-major); its first
-    /// `factored` rows are valid (freeing a variable appends one row, O(n²)).
-    chol: [[f64; N]; N],
-    factored: usize,
-    z: [f64; N],
-    w: [f64; N],
-}
-
-impl<const N: usize> Default for Nnls<N> {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+#[derive(Clone, Debug, Default)]
+pub struct Nnls<const N: usize>;
 
 impl<const N: usize> Nnls<N> {
     pub fn new() -> Self {
-        Self {
-            set: [0; N],
-            n_set: 0,
-            chol: [[0.0; N]; N],
-            factored: 0,
-            z: [0.0; N],
-            w: [0.0; N],
-        }
+        Self
     }
 
-    /// Solves for the variables with `allowed[i]` (the others are 0) and leaves the solution in
-    /// `x`. `h` must be symmetric positive definite on the allowed variables.
+    /// Solves for the variables with `allowed[i]` (the others are 0), column `i` of C being
+    /// `c[i]`, and leaves the solution in `x`. `eps` must be positive.
     pub fn solve(
         &mut self,
-        h: &[[f64; N]; N],
-        g: &[f64; N],
+        c: &[[f64; ROWS]; N],
+        b: &[f64; ROWS],
+        eps: f64,
         allowed: &[bool; N],
         x: &mut [f64; N],
     ) -> NnlsInfo {
-        x.fill(0.0);
-        self.n_set = 0;
-        self.factored = 0;
-        let scale = g
-            .iter()
-            .fold(0.0f64, |m, v| m.max(v.abs()))
-            .max(f64::MIN_POSITIVE);
-        let tol = 1e-12 * scale;
+        let tol = 1e-10 * norm(b).max(f64::MIN_POSITIVE);
+        // Start from every allowed column active: u = (εI + C Cᵀ)⁻¹ b, the unconstrained
+        // least-squares answer (from u = 0 the first step would be b/ε, far out).
+        let mut u =
+            cholesky_solve(&normal_matrix(c, eps, |i| allowed[i]), b).unwrap_or([0.0; ROWS]);
         let mut info = NnlsInfo::default();
-        let max_iterations = 3 * N + 10;
+        let mut value = dual(c, b, eps, allowed, &u, x);
         loop {
-            // Gradient of −objective: w = g − Hx.
-            for i in 0..N {
-                self.w[i] = g[i] - (0..N).map(|k| h[i][k] * x[k]).sum::<f64>();
-            }
-            let candidate = (0..N)
-                .filter(|&i| allowed[i] && !self.set[..self.n_set].contains(&i))
-                .max_by(|&a, &b| self.w[a].total_cmp(&self.w[b]));
-            let Some(j) = candidate.filter(|&j| self.w[j] > tol) else {
+            let grad = gradient(c, b, eps, allowed, &u, x);
+            if norm(&grad) <= tol {
                 info.converged = true;
                 break;
-            };
-            if info.iterations == max_iterations {
+            }
+            if info.iterations == MAX_ITERATIONS {
                 break;
             }
             info.iterations += 1;
-            self.set[self.n_set] = j;
-            self.n_set += 1;
-            loop {
-                if !self.solve_on_set(h, g) {
-                    // H not positive definite on the set (degenerate input): drop the newcomer.
-                    self.n_set -= 1;
-                    self.factored = self.factored.min(self.n_set);
-                    info.converged = false;
-                    return self.finish(x, info);
+            // Newton direction on the active columns (x > 0 there).
+            let Some(step) = cholesky_solve(&normal_matrix(c, eps, |i| x[i] > 0.0), &grad) else {
+                break; // not definite: ε too small for the input
+            };
+            // Backtracking (Armijo) on the concave dual.
+            let was_active: [bool; N] = std::array::from_fn(|i| x[i] > 0.0);
+            let slope = dot(&grad, &step);
+            let mut t = 1.0;
+            let trial = loop {
+                let mut v = u;
+                for (vk, sk) in v.iter_mut().zip(&step) {
+                    *vk += t * sk;
                 }
-                if (0..self.n_set).all(|a| self.z[a] > 0.0) {
-                    for a in 0..self.n_set {
-                        x[self.set[a]] = self.z[a];
-                    }
-                    break;
+                let d = dual(c, b, eps, allowed, &v, x);
+                if d >= value + 1e-4 * t * slope || t < 1e-10 {
+                    value = d;
+                    break v;
                 }
-                // Step from x toward z until the first free variable reaches zero; drop it
-                // (and any other that reached zero).
-                let (mut alpha, mut blocking) = (f64::INFINITY, 0);
-                for a in 0..self.n_set {
-                    let (xi, zi) = (x[self.set[a]], self.z[a]);
-                    if zi <= 0.0 {
-                        let r = if xi - zi > 0.0 { xi / (xi - zi) } else { 0.0 };
-                        if r < alpha {
-                            (alpha, blocking) = (r, a);
-                        }
-                    }
-                }
-                let mut xmax = 0.0f64;
-                for a in 0..self.n_set {
-                    let i = self.set[a];
-                    x[i] += alpha * (self.z[a] - x[i]);
-                    xmax = xmax.max(x[i]);
-                }
-                let zero = 1e-13 * xmax;
-                let mut kept = 0;
-                for a in 0..self.n_set {
-                    let i = self.set[a];
-                    if a != blocking && x[i] > zero {
-                        self.set[kept] = i;
-                        kept += 1;
-                    } else {
-                        x[i] = 0.0;
-                        // Rows from the first one dropped on must be factored again.
-                        self.factored = self.factored.min(kept);
-                    }
-                }
-                self.n_set = kept;
-                if kept == 0 {
-                    break;
-                }
+                t *= 0.5;
+            };
+            u = trial;
+            // A full step on an unchanged active set lands on the maximiser of that quadratic
+            // piece, which is D's: done (to rounding, which may keep |∇D| above `tol` when
+            // b is far outside the cone of the columns and u is large).
+            if t == 1.0 && (0..N).all(|i| (x[i] > 0.0) == was_active[i]) {
+                info.converged = true;
+                break;
             }
         }
-        self.finish(x, info)
-    }
-
-    fn finish(&self, x: &[f64; N], mut info: NnlsInfo) -> NnlsInfo {
+        dual(c, b, eps, allowed, &u, x); // x = x(u)
         info.positive = x.iter().filter(|&&v| v > 0.0).count();
         info
     }
+}
 
-    /// z = H_SS⁻¹ g_S on the current set by Cholesky; false if a pivot is not positive.
-    fn solve_on_set(&mut self, h: &[[f64; N]; N], g: &[f64; N]) -> bool {
-        let n = self.n_set;
-        for a in self.factored.min(n)..n {
-            for b in 0..=a {
-                let mut s = h[self.set[a]][self.set[b]];
-                for k in 0..b {
-                    s -= self.chol[a][k] * self.chol[b][k];
-                }
-                if a == b {
-                    if !(s > 0.0) {
-                        self.factored = a;
-                        return false;
-                    }
-                    self.chol[a][a] = s.sqrt();
-                } else {
-                    self.chol[a][b] = s / self.chol[b][b];
-                }
-            }
-        }
-        self.factored = n;
-        for a in 0..n {
-            let mut s = g[self.set[a]];
-            for k in 0..a {
-                s -= self.chol[a][k] * self.z[k];
-            }
-            self.z[a] = s / self.chol[a][a];
-        }
-        for a in (0..n).rev() {
-            let mut s = self.z[a];
-            for k in a + 1..n {
-                s -= self.chol[k][a] * self.z[k];
-            }
-            self.z[a] = s / self.chol[a][a];
-        }
-        true
+/// D(u), leaving x(u) in `x`.
+fn dual<const N: usize>(
+    c: &[[f64; ROWS]; N],
+    b: &[f64; ROWS],
+    eps: f64,
+    allowed: &[bool; N],
+    u: &[f64; ROWS],
+    x: &mut [f64; N],
+) -> f64 {
+    let mut d = dot(u, b) - 0.5 * eps * dot(u, u);
+    for i in 0..N {
+        x[i] = if allowed[i] {
+            dot(&c[i], u).max(0.0)
+        } else {
+            0.0
+        };
+        d -= 0.5 * x[i] * x[i];
     }
+    d
+}
+
+/// ∇D(u) = b − εu − C x(u), for the `x` of [`dual`] at the same `u`.
+fn gradient<const N: usize>(
+    c: &[[f64; ROWS]; N],
+    b: &[f64; ROWS],
+    eps: f64,
+    allowed: &[bool; N],
+    u: &[f64; ROWS],
+    x: &[f64; N],
+) -> [f64; ROWS] {
+    let mut g: [f64; ROWS] = std::array::from_fn(|k| b[k] - eps * u[k]);
+    for i in (0..N).filter(|&i| allowed[i] && x[i] > 0.0) {
+        for (gk, ck) in g.iter_mut().zip(&c[i]) {
+            *gk -= ck * x[i];
+        }
+    }
+    g
+}
+
+/// `εI + Σ cᵢcᵢᵀ` over the columns `i` with `take(i)`.
+fn normal_matrix<const N: usize>(
+    c: &[[f64; ROWS]; N],
+    eps: f64,
+    take: impl Fn(usize) -> bool,
+) -> [[f64; ROWS]; ROWS] {
+    let mut m = [[0.0; ROWS]; ROWS];
+    for (k, row) in m.iter_mut().enumerate() {
+        row[k] = eps;
+    }
+    for i in (0..N).filter(|&i| take(i)) {
+        for a in 0..ROWS {
+            for k in 0..ROWS {
+                m[a][k] += c[i][a] * c[i][k];
+            }
+        }
+    }
+    m
+}
+
+/// Solves `m z = r` for a symmetric `m` by Cholesky; `None` if a pivot is not positive.
+fn cholesky_solve(m: &[[f64; ROWS]; ROWS], r: &[f64; ROWS]) -> Option<[f64; ROWS]> {
+    let mut l = [[0.0; ROWS]; ROWS];
+    for a in 0..ROWS {
+        for k in 0..=a {
+            let s = m[a][k] - dot_k(&l[a], &l[k], k);
+            if a == k {
+                if s.is_nan() || s <= 0.0 {
+                    return None;
+                }
+                l[a][a] = s.sqrt();
+            } else {
+                l[a][k] = s / l[k][k];
+            }
+        }
+    }
+    let mut z = *r;
+    for a in 0..ROWS {
+        for p in 0..a {
+            z[a] -= l[a][p] * z[p];
+        }
+        z[a] /= l[a][a];
+    }
+    for a in (0..ROWS).rev() {
+        for p in a + 1..ROWS {
+            z[a] -= l[p][a] * z[p];
+        }
+        z[a] /= l[a][a];
+    }
+    Some(z)
+}
+
+fn dot(a: &[f64; ROWS], b: &[f64; ROWS]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The dot product of the first `k` entries.
+fn dot_k(a: &[f64; ROWS], b: &[f64; ROWS], k: usize) -> f64 {
+    a[..k].iter().zip(&b[..k]).map(|(x, y)| x * y).sum()
+}
+
+fn norm(a: &[f64; ROWS]) -> f64 {
+    dot(a, a).sqrt()
 }
 
 #[cfg(test)]
@@ -194,34 +217,45 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// Random H = AᵀA + εI of a 6-row A (rank 6 + ε, like a contact problem) and a g.
-    fn problem(rng: &mut impl Rng) -> ([[f64; 12]; 12], [f64; 12]) {
-        let a: Vec<[f64; 12]> = (0..6)
-            .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)))
-            .collect();
-        let b: Vec<f64> = (0..6).map(|_| rng.random_range(-100.0..100.0)).collect();
-        let mut h = [[0.0; 12]; 12];
-        let mut g = [0.0; 12];
-        for i in 0..12 {
-            for k in 0..12 {
-                h[i][k] = (0..6).map(|r| a[r][i] * a[r][k]).sum::<f64>()
-                    + if i == k { 1e-6 } else { 0.0 };
+    /// A random 6 × 12 C (rank 6, like a contact problem), a b (inside the cone of the columns
+    /// when `inside`, where the smallest solution is dense) and the normal equations.
+    fn problem(
+        rng: &mut impl Rng,
+        inside: bool,
+    ) -> ([[f64; ROWS]; 12], [f64; ROWS], [[f64; 12]; 12], [f64; 12]) {
+        let c: [[f64; ROWS]; 12] =
+            std::array::from_fn(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+        let mut b: [f64; ROWS] = std::array::from_fn(|_| rng.random_range(-100.0..100.0));
+        if inside {
+            b = [0.0; ROWS];
+            for col in &c {
+                let u = rng.random_range(0.0..10.0);
+                for (bk, ck) in b.iter_mut().zip(col) {
+                    *bk += u * ck;
+                }
             }
-            g[i] = (0..6).map(|r| a[r][i] * b[r]).sum();
         }
-        (h, g)
+        let h = std::array::from_fn(|i| {
+            std::array::from_fn(|k| dot(&c[i], &c[k]) + if i == k { EPS } else { 0.0 })
+        });
+        let g = std::array::from_fn(|i| dot(&c[i], &b));
+        (c, b, h, g)
     }
+
+    const EPS: f64 = 1e-6;
 
     #[test]
     fn solutions_satisfy_the_optimality_conditions() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         let mut solver = Nnls::<12>::new();
+        let mut largest_set = 0;
         for case in 0..500 {
-            let (h, g) = problem(&mut rng);
+            let (c, b, h, g) = problem(&mut rng, case % 2 == 1);
             let allowed: [bool; 12] = std::array::from_fn(|i| case % 3 != 0 || i % 4 != 0);
             let mut x = [1.0; 12];
-            let info = solver.solve(&h, &g, &allowed, &mut x);
+            let info = solver.solve(&c, &b, EPS, &allowed, &mut x);
             assert!(info.converged, "case {case}: {info:?}");
+            largest_set = largest_set.max(info.positive);
             let scale = g.iter().fold(1.0f64, |m, v| m.max(v.abs()));
             for i in 0..12 {
                 let w = g[i] - (0..12).map(|k| h[i][k] * x[k]).sum::<f64>();
@@ -241,5 +275,7 @@ mod tests {
                 }
             }
         }
+        // Some solutions have more positive variables than C has rows (double support's case).
+        assert!(largest_set > ROWS, "{largest_set}");
     }
 }
