@@ -4,6 +4,7 @@
 //! space the panels leave.
 
 use super::camera::UiCapture;
+use super::comparison::{DynamicsView, ghost_colour};
 use super::save::save_session;
 use super::scene::SceneToggles;
 use super::session::{self, AppMode, Displayed, ReplaySession};
@@ -11,6 +12,7 @@ use super::{LiveHandle, MirrorModel};
 use bevy::camera::Viewport;
 use bevy::camera::visibility::RenderLayers;
 use bevy::diagnostic::{DiagnosticsStore, FrameTimeDiagnosticsPlugin};
+use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, PrimaryEguiContext, egui};
@@ -18,7 +20,7 @@ use bip_capture::plugin::{SourceState, SourceStatus};
 use bip_posture::{DimensionMode, PostureFlags};
 use bip_timeline::playhead::PlayheadCommand;
 use bip_timeline::plugin::{PlayheadMessage, SessionTimeline, TimelineKeys};
-use bip_timeline::ui::{PlotPanel, transport_bar};
+use bip_timeline::ui::{PlotPanel, coverage_band, transport_bar};
 use std::sync::atomic::Ordering;
 
 /// State of the HUD's own widgets.
@@ -29,6 +31,14 @@ struct HudState {
     save_path: String,
     message: String,
     commands: Vec<PlayheadCommand>,
+}
+
+/// The display toggles and figures, and the simulation's part of the HUD.
+#[derive(SystemParam)]
+struct Panels<'w, 's> {
+    toggles: ResMut<'w, SceneToggles>,
+    diagnostics: Res<'w, DiagnosticsStore>,
+    dynamics: DynamicsView<'w, 's>,
 }
 
 pub struct HudPlugin;
@@ -98,8 +108,7 @@ fn draw_hud(
     mode: Res<State<AppMode>>,
     replay: Option<Res<ReplaySession>>,
     mut model: ResMut<MirrorModel>,
-    mut toggles: ResMut<SceneToggles>,
-    diagnostics: Res<DiagnosticsStore>,
+    mut panels: Panels,
     mut capture: ResMut<UiCapture>,
     mut keys: ResMut<TimelineKeys>,
     mut playhead: MessageWriter<PlayheadMessage>,
@@ -115,6 +124,7 @@ fn draw_hud(
             .max_rect(ctx.viewport_rect()),
     );
     let hud = &mut *hud;
+    let weight_n = model.model.total_mass() * 9.81;
     let right = egui::Panel::right("hud")
         .default_size(300.0)
         .resizable(true)
@@ -131,17 +141,30 @@ fn draw_hud(
                 );
                 source_section(ui, &status, *mode.get(), replay.as_deref());
                 solver_section(ui, &shown, &model);
-                display_section(ui, &mut toggles, &diagnostics);
+                panels.dynamics.section(ui, weight_n);
+                display_section(ui, &mut panels.toggles, &panels.diagnostics);
             });
         });
     let bottom = egui::Panel::bottom("timeline")
-        .default_size(290.0)
+        .default_size(330.0)
         .min_size(240.0)
         .resizable(true)
         .show(&mut root, |ui| {
             if let Some(t) = &timeline {
                 transport_bar(ui, t, &mut hud.commands);
-                hud.plots.show(ui, t, &mut hud.commands);
+                let until = panels.dynamics.simulated_until();
+                if until.is_some() {
+                    let hover = format!("simulated up to {:.2} s", until.unwrap_or(0.0));
+                    coverage_band(ui, t, until, ghost_colour(), &hover);
+                }
+                let dynamics = &panels.dynamics;
+                let m = &model.model;
+                hud.plots.show(
+                    ui,
+                    t,
+                    |chosen, window| dynamics.plots(chosen, window, m, weight_n),
+                    &mut hud.commands,
+                );
             } else {
                 ui.label("waiting for the first frame…");
             }
@@ -166,7 +189,7 @@ fn draw_hud(
             physical_size: size,
             ..default()
         });
-        if toggles.labels {
+        if panels.toggles.labels {
             draw_labels(&ctx, &cam, cam_tf, &shown, scale);
         }
     }

@@ -3,6 +3,7 @@
 //! [`MirrorRenderPlugin`] adds the scene, markers, camera, HUD, timeline panel and screenshots.
 
 pub mod camera;
+pub mod comparison;
 pub mod gpu;
 pub mod hud;
 pub mod markers;
@@ -10,6 +11,7 @@ pub mod save;
 pub mod scene;
 pub mod screenshot;
 pub mod session;
+pub mod simulated;
 
 use crate::pipeline::LivePipeline;
 use crate::pipeline::source::SourceSpec;
@@ -22,6 +24,7 @@ use bip_model::{MarkerSet, Model};
 use bip_posture::SolverConfig;
 use bip_posture::plugin::{PosturePlugin, SolvedFeed};
 use bip_timeline::plugin::TimelinePlugin;
+use simulated::DynamicsSettings;
 use std::error::Error;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -35,6 +38,7 @@ pub enum Launch {
         model: Arc<Model>,
         set: MarkerSet,
         cfg: SolverConfig,
+        dynamics: DynamicsSettings,
     },
     /// A recording, solved in the background.
     Replay {
@@ -43,6 +47,7 @@ pub enum Launch {
         model: Arc<Model>,
         set: MarkerSet,
         cfg: SolverConfig,
+        dynamics: DynamicsSettings,
     },
 }
 
@@ -62,9 +67,11 @@ pub struct LiveHandle(pub LivePipeline);
 #[derive(Resource, Clone, Copy)]
 pub struct MirrorRobot(pub Entity);
 
-/// Everything but the renderer: capture, posture, timeline, robot tree and session logic.
+/// Everything but the renderer: capture, posture, timeline, robot tree, session logic and the
+/// simulation beside the replay.
 pub struct MirrorCorePlugin {
     pub model: MirrorModel,
+    pub dynamics: DynamicsSettings,
 }
 
 impl Plugin for MirrorCorePlugin {
@@ -78,6 +85,10 @@ impl Plugin for MirrorCorePlugin {
             TimelinePlugin,
             ModelPlugin,
             session::SessionPlugin,
+            simulated::SimulatedPlugin {
+                model: self.model.model.clone(),
+                settings: self.dynamics,
+            },
         ))
         .insert_resource(self.model.clone())
         .add_systems(PreStartup, spawn_mirror_robot);
@@ -143,12 +154,14 @@ pub fn run(launch: Launch, screenshot: Option<ScreenshotPlan>) -> Result<(), Box
             model,
             set,
             cfg,
+            dynamics,
         } => {
             let pipeline = LivePipeline::start(spec, model.clone(), set.clone(), cfg)?;
             live_stats = Some(pipeline.stats.clone());
             app.add_plugins(MirrorRenderPlugin { screenshot })
                 .add_plugins(MirrorCorePlugin {
                     model: MirrorModel { model, set, cfg },
+                    dynamics,
                 })
                 .insert_resource(SolvedFeed {
                     rx: pipeline.solved.clone(),
@@ -161,10 +174,12 @@ pub fn run(launch: Launch, screenshot: Option<ScreenshotPlan>) -> Result<(), Box
             model,
             set,
             cfg,
+            dynamics,
         } => {
             app.add_plugins(MirrorRenderPlugin { screenshot })
                 .add_plugins(MirrorCorePlugin {
                     model: MirrorModel { model, set, cfg },
+                    dynamics,
                 })
                 .add_systems(Startup, {
                     let mut pending = Some((name, recording));

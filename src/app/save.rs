@@ -3,6 +3,7 @@
 //! opening such a session again (`bipmirror view SESSION.json`).
 
 use super::MirrorModel;
+use super::simulated::DynamicsSettings;
 use bevy::prelude::World;
 use bip_capture::MarkerFrame;
 use bip_capture::files::{Format, Recording};
@@ -23,6 +24,9 @@ struct SessionSettings {
     frames: usize,
     solved: usize,
     solver: SolverConfig,
+    /// The simulation's settings (absent in sessions saved before it existed: the defaults).
+    #[serde(default)]
+    dynamics: DynamicsSettings,
 }
 
 /// Coordinates that are lengths (pelvis translation q16..q18, dimensions q22..q25).
@@ -52,6 +56,7 @@ pub fn save_session(world: &mut World, base: &Path) -> Result<String, Box<dyn Er
         frames: recording.frames.len(),
         solved: timeline.store.solved(),
         solver: model.cfg,
+        dynamics: *world.resource::<DynamicsSettings>(),
     };
     std::fs::write(&json, serde_json::to_string_pretty(&settings)?)?;
     Ok(format!(
@@ -114,12 +119,13 @@ pub fn is_session(path: &Path) -> bool {
         .is_some_and(|e| e.eq_ignore_ascii_case("json"))
 }
 
-/// Opens a saved session: the `.c3d` beside the `.json`, with the saved marker set and solver
-/// settings (solved again on opening; the solver is deterministic, so this gives the `.mot`).
+/// Opens a saved session: the `.c3d` beside the `.json`, with the saved marker set, solver and
+/// simulation settings (solved again on opening; the solver is deterministic, so this gives the
+/// `.mot`).
 pub fn open_session(
     path: &Path,
     model: &Model,
-) -> Result<(Recording, MarkerSet, SolverConfig), Box<dyn Error>> {
+) -> Result<(Recording, MarkerSet, SolverConfig, DynamicsSettings), Box<dyn Error>> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let saved: SessionSettings = serde_json::from_str(&text)
         .map_err(|e| format!("{}: not a saved session: {e}", path.display()))?;
@@ -142,5 +148,5 @@ pub fn open_session(
         )
         .into());
     }
-    Ok((recording, set, saved.solver))
+    Ok((recording, set, saved.solver, saved.dynamics))
 }

@@ -1,8 +1,10 @@
 //! The 3D scene: meshes and colours for the robot's shapes (right orange, left blue, trunk and
-//! pelvis grey; shapes moved by unobserved coordinates glow yellow), the ground with a grid and
-//! the subject's path, the lights, and the frames' axes when asked.
+//! pelvis grey; shapes moved by unobserved coordinates glow yellow; the simulated ghost
+//! translucent green), the ground with a grid and the subject's path, the lights, and the
+//! frames' axes when asked.
 
 use super::session::Displayed;
+use super::simulated::Ghost;
 use super::{MirrorModel, MirrorRobot};
 use bevy::prelude::*;
 use bip_model::plugin::{Robot, RobotFrame, RobotShape, ShapeKind, Side};
@@ -13,6 +15,8 @@ pub const RIGHT: Color = Color::srgb(0.95, 0.42, 0.08);
 /// Colour of the left side.
 pub const LEFT: Color = Color::srgb(0.12, 0.42, 0.95);
 const CENTRE: Color = Color::srgb(0.78, 0.78, 0.80);
+/// Colour of the simulated robot (translucent).
+pub const GHOST: Color = Color::srgba(0.15, 0.95, 0.45, 0.45);
 const UNOBSERVED_GLOW: LinearRgba = LinearRgba::rgb(0.9, 0.75, 0.0);
 
 /// What the scene draws besides the robot (toggled from the HUD).
@@ -92,6 +96,7 @@ fn spawn_ground_and_lights(
 fn dress_robot_shapes(
     mut commands: Commands,
     shapes: Query<(Entity, &RobotShape), Without<Mesh3d>>,
+    ghosts: Query<(), With<Ghost>>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
 ) {
@@ -106,12 +111,21 @@ fn dress_robot_shapes(
             Side::Left => LEFT,
             Side::Centre => CENTRE,
         };
-        let material = materials.add(StandardMaterial {
-            base_color,
-            perceptual_roughness: 0.55,
-            metallic: 0.05,
-            ..default()
-        });
+        let material = if ghosts.contains(shape.robot) {
+            materials.add(StandardMaterial {
+                base_color: GHOST,
+                alpha_mode: AlphaMode::Blend,
+                perceptual_roughness: 0.8,
+                ..default()
+            })
+        } else {
+            materials.add(StandardMaterial {
+                base_color,
+                perceptual_roughness: 0.55,
+                metallic: 0.05,
+                ..default()
+            })
+        };
         commands
             .entity(e)
             .insert((Mesh3d(mesh), MeshMaterial3d(material)));
@@ -119,19 +133,21 @@ fn dress_robot_shapes(
 }
 
 fn highlight_unobserved(
+    mirror: Option<Res<MirrorRobot>>,
     robots: Query<&Robot>,
     shapes: Query<(&RobotShape, &MeshMaterial3d<StandardMaterial>)>,
     mut materials: ResMut<Assets<StandardMaterial>>,
     mut last: Local<Option<u32>>,
 ) {
-    let Some(unobserved) = robots.iter().next().map(|r| r.unobserved) else {
+    let Some(mirror) = mirror else { return };
+    let Ok(unobserved) = robots.get(mirror.0).map(|r| r.unobserved) else {
         return;
     };
     if *last == Some(unobserved) {
         return;
     }
     *last = Some(unobserved);
-    for (shape, handle) in &shapes {
+    for (shape, handle) in shapes.iter().filter(|(s, _)| s.robot == mirror.0) {
         if let Some(mut m) = materials.get_mut(&handle.0) {
             m.emissive = if shape.driven_by & unobserved != 0 {
                 UNOBSERVED_GLOW

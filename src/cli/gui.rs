@@ -4,6 +4,7 @@
 //! exits. Without a display the commands say so and point to `run --headless`.
 
 use super::{CliError, CliResult};
+use crate::pipeline::simulation::{DynamicsSettings, GainsPreset};
 use crate::pipeline::source::SourceSpec;
 use bip_capture::synthetic::SubjectConfig;
 use bip_model::{LimitSet, MarkerSet, Model};
@@ -147,6 +148,55 @@ impl SourceArgs {
     }
 }
 
+/// The simulated BIP beside the kinematic replay (the window and `run --headless`).
+#[derive(clap::Args, Clone, Debug)]
+pub struct DynamicsArgs {
+    /// Do not simulate BIP beside the kinematic replay.
+    #[arg(long)]
+    pub no_simulation: bool,
+    /// Simulate without the pelvis assist: BIP on its own (it may fall).
+    #[arg(long)]
+    pub no_assist: bool,
+    /// Friction coefficient of the feet on the ground.
+    #[arg(long, default_value_t = DynamicsSettings::default().mu)]
+    pub mu: f64,
+    /// Joint PD gains of the simulation's controller.
+    #[arg(long, value_enum, default_value_t = GainsPreset::Default)]
+    pub gains: GainsPreset,
+    /// Show the simulated robot beside the kinematic one instead of over it.
+    #[arg(long)]
+    pub side_by_side: bool,
+}
+
+impl Default for DynamicsArgs {
+    fn default() -> Self {
+        let d = DynamicsSettings::default();
+        Self {
+            no_simulation: !d.enabled,
+            no_assist: !d.assist,
+            mu: d.mu,
+            gains: d.gains,
+            side_by_side: d.side_by_side,
+        }
+    }
+}
+
+impl DynamicsArgs {
+    /// The settings these arguments describe.
+    pub fn settings(&self) -> Result<DynamicsSettings, CliError> {
+        if !(self.mu.is_finite() && self.mu >= 0.0) {
+            return Err(format!("--mu must be a number ≥ 0, got {}", self.mu).into());
+        }
+        Ok(DynamicsSettings {
+            enabled: !self.no_simulation,
+            assist: !self.no_assist,
+            mu: self.mu,
+            gains: self.gains,
+            side_by_side: self.side_by_side,
+        })
+    }
+}
+
 /// Render N frames, save a screenshot and exit.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct ScreenshotArgs {
@@ -175,6 +225,8 @@ pub struct LiveArgs {
     #[command(flatten)]
     pub source: SourceArgs,
     #[command(flatten)]
+    pub dynamics: DynamicsArgs,
+    #[command(flatten)]
     pub screenshot: ScreenshotArgs,
 }
 
@@ -184,6 +236,8 @@ pub struct ViewArgs {
     pub file: PathBuf,
     #[command(flatten)]
     pub solve: SolveOptions,
+    #[command(flatten)]
+    pub dynamics: DynamicsArgs,
     #[command(flatten)]
     pub screenshot: ScreenshotArgs,
 }
@@ -201,6 +255,7 @@ pub fn live(a: LiveArgs) -> CliResult {
             model,
             set,
             cfg,
+            dynamics: a.dynamics.settings()?,
         })
     });
     #[cfg(not(feature = "gui"))]
@@ -211,12 +266,17 @@ pub fn view(a: ViewArgs) -> CliResult {
     #[cfg(feature = "gui")]
     return window(&a.screenshot, || {
         let model = Model::bip2000();
-        let (recording, set, cfg) = if crate::app::save::is_session(&a.file) {
+        let (recording, set, cfg, dynamics) = if crate::app::save::is_session(&a.file) {
             crate::app::save::open_session(&a.file, &model)?
         } else {
             let recording = bip_capture::files::read(&a.file, &Default::default())?;
             let set = a.solve.marker_set(&model)?;
-            (recording, set, a.solve.solver_config()?)
+            (
+                recording,
+                set,
+                a.solve.solver_config()?,
+                a.dynamics.settings()?,
+            )
         };
         Ok(crate::app::Launch::Replay {
             name: a.file.display().to_string(),
@@ -224,6 +284,7 @@ pub fn view(a: ViewArgs) -> CliResult {
             model,
             set,
             cfg,
+            dynamics,
         })
     });
     #[cfg(not(feature = "gui"))]

@@ -1,9 +1,12 @@
 //! `bipmirror run --headless`: the live pipeline of the window (source → solver thread →
-//! timeline store) for a given time without a window, then its statistics: frames, drops,
-//! latency from arrival to posture (p50/p99/max), solve time, and memory per stored frame.
+//! timeline store, and the simulation beside it unless `--no-simulation`) for a given time
+//! without a window, then its statistics: frames, drops, latency from arrival to posture
+//! (p50/p99/max), solve time, memory per stored frame, and the simulation's real-time factor
+//! and lag behind the stream.
 
 use super::CliResult;
-use super::gui::SourceArgs;
+use super::gui::{DynamicsArgs, SourceArgs};
+use crate::pipeline::simulation::{LiveSimulation, SimulationReport};
 use crate::pipeline::{LivePipeline, summary};
 use bip_timeline::store::FrameStore;
 use std::time::{Duration, Instant};
@@ -21,6 +24,8 @@ pub struct RunArgs {
     pub json: bool,
     #[command(flatten)]
     pub source: SourceArgs,
+    #[command(flatten)]
+    pub dynamics: DynamicsArgs,
 }
 
 /// The figures of one headless run.
@@ -52,6 +57,8 @@ struct RunReport {
     store_steady_bytes_per_frame: usize,
     /// Growth of the resident set per stored frame after the warm-up.
     rss_growth_bytes_per_frame: Option<f64>,
+    /// The simulation beside the stream (`null` with `--no-simulation`).
+    simulation: Option<SimulationReport>,
 }
 
 pub fn run(a: RunArgs) -> CliResult {
@@ -64,7 +71,13 @@ pub fn run(a: RunArgs) -> CliResult {
         return Err(format!("--seconds must be a positive number, got {}", a.seconds).into());
     }
     let (spec, model, set, cfg) = a.source.resolve()?;
+    let settings = a.dynamics.settings()?;
     let pipeline = LivePipeline::start(spec, model.clone(), set, cfg)?;
+    let mut simulation = if settings.enabled {
+        Some(LiveSimulation::start(model.clone(), &settings)?)
+    } else {
+        None
+    };
     // Memory growth is measured from the end of a warm-up (a quarter of the run), when the
     // buffers sized once (channels, histograms, the first chunks) are already resident.
     let warm_up = Duration::from_secs_f64(a.seconds / 4.0);
@@ -83,6 +96,12 @@ pub fn run(a: RunArgs) -> CliResult {
                 store.get_or_insert_with(|| FrameStore::new(frame.labels.len(), posture.q.len()));
             s.push_frame(frame.time, frame.frame_no, frame.flags.0, &frame.markers)?;
             s.push_posture(&posture.q, summary(&posture.report))?;
+            if let Some(sim) = simulation.as_mut() {
+                sim.push(frame.time, &posture.q);
+            }
+        }
+        if let Some(sim) = simulation.as_mut() {
+            sim.collect();
         }
         if rss0.is_none() && start.elapsed() >= warm_up {
             rss0 = resident_bytes().map(|b| (b, store.as_ref().map_or(0, FrameStore::len)));
@@ -138,6 +157,7 @@ pub fn run(a: RunArgs) -> CliResult {
             }
             _ => None,
         },
+        simulation: simulation.as_mut().map(LiveSimulation::report),
     };
     if a.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -180,6 +200,21 @@ fn print_report(r: &RunReport) {
         "memory            {:.0} B/frame in the timeline store ({} when chunks are full), RSS growth {rss} B/frame",
         r.store_bytes_per_frame, r.store_steady_bytes_per_frame
     );
+    match &r.simulation {
+        Some(s) => println!(
+            "simulation        {:.1} s simulated, {:.1}× real time, lag p50 {:.1} ms, p99 {:.1} ms, {} falls, track {:.0} MB per hour{}",
+            s.simulated_s,
+            s.realtime_factor,
+            s.lag_ms_p50,
+            s.lag_ms_p99,
+            s.falls,
+            s.track_mb_per_hour,
+            s.last_error
+                .as_ref()
+                .map_or(String::new(), |e| format!(" ({} refused: {e})", s.refused))
+        ),
+        None => println!("simulation        off"),
+    }
 }
 
 /// Resident set size of this process (Linux), if known.

@@ -6,6 +6,7 @@
 pub mod background;
 pub mod histogram;
 pub mod priority;
+pub mod simulation;
 pub mod source;
 pub mod wait;
 

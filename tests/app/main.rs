@@ -16,6 +16,7 @@ use bipmirror::app::save::{open_session, save_session};
 use bipmirror::app::session::{
     AppMode, Displayed, ParkedLive, ReplaySession, enter_replay, go_live,
 };
+use bipmirror::app::simulated::{DynamicsSettings, GainsPreset, GhostRobot};
 use bipmirror::app::{MirrorCorePlugin, MirrorModel, MirrorRobot};
 use std::time::{Duration, Instant};
 
@@ -26,6 +27,14 @@ struct Harness {
 }
 
 fn harness() -> Harness {
+    // The simulation beside the replay is off unless a test is about it.
+    harness_with(DynamicsSettings {
+        enabled: false,
+        ..DynamicsSettings::default()
+    })
+}
+
+fn harness_with(dynamics: DynamicsSettings) -> Harness {
     let model = Model::bip2000();
     let set = MarkerSet::report13(&model);
     let cfg = SolverConfig {
@@ -40,6 +49,7 @@ fn harness() -> Harness {
                 set: set.clone(),
                 cfg,
             },
+            dynamics,
         })
         .insert_resource(PostureSolver(Solver::new(model.clone(), set, cfg)));
     app.finish();
@@ -103,9 +113,15 @@ fn robot_entities_match_the_model_fk_of_the_solved_posture() {
     let robot = h.app.world().resource::<MirrorRobot>().0;
     assert_eq!(h.app.world().get::<Robot>(robot).map(|r| r.q), Some(q));
     let world = h.app.world_mut();
+    let mine: Vec<Entity> = {
+        let r = world.get::<Robot>(robot).expect("the mirror robot");
+        (0..model.n_frames())
+            .filter_map(|j| r.frame_entity(j))
+            .collect()
+    };
     let mut frames = world.query::<(&RobotFrame, &GlobalTransform)>();
     let mut checked = 0;
-    for (f, g) in frames.iter(world) {
+    for (f, g) in mine.iter().filter_map(|e| frames.get(world, *e).ok()) {
         let o = data.frame_origin(f.frame);
         let t = g.translation();
         let err =
@@ -265,6 +281,15 @@ fn replay_solves_in_the_background_while_live_is_parked() {
 fn a_saved_session_opens_again_with_its_frames_and_settings() {
     let mut h = harness();
     h.arrive(40);
+    // The simulation's settings as a user left them (changed while off: nothing simulates).
+    let dynamics = DynamicsSettings {
+        enabled: false,
+        assist: false,
+        mu: 0.55,
+        gains: GainsPreset::Stiff,
+        side_by_side: true,
+    };
+    h.app.insert_resource(dynamics);
     let dir = tempfile::tempdir().expect("temporary directory");
     let base = dir.path().join("walk");
     save_session(h.app.world_mut(), &base).expect("session saved");
@@ -278,8 +303,12 @@ fn a_saved_session_opens_again_with_its_frames_and_settings() {
     );
 
     let model = Model::bip2000();
-    let (recording, set, cfg) =
+    let (recording, set, cfg, saved_dynamics) =
         open_session(&base.with_extension("json"), &model).expect("session opened");
+    assert_eq!(
+        saved_dynamics, dynamics,
+        "the simulation's settings come back"
+    );
     assert_eq!(recording.frames.len(), 40);
     assert_eq!(set.name(), "report13");
     assert_eq!(cfg, h.app.world().resource::<MirrorModel>().cfg);
@@ -349,4 +378,112 @@ fn the_live_pipeline_streams_the_emulated_tracker_and_calibrates_without_losing_
             truth[bip_model::DIMS_START + k]
         );
     }
+}
+
+/// Updates until `done` holds or the deadline passes (the simulation runs on its own thread).
+fn update_until(h: &mut Harness, what: &str, done: impl Fn(&World) -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !done(h.app.world()) {
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+        h.app.update();
+    }
+}
+
+fn simulated_at_playhead(w: &World) -> Option<bip_dynamics::track::TrackSample> {
+    w.resource::<bip_dynamics::plugin::SimulatedState>().0
+}
+
+#[test]
+fn the_simulated_robot_follows_the_live_stream_and_scrubs_with_it() {
+    use bip_dynamics::plugin::Simulator;
+    let mut h = harness_with(DynamicsSettings::default());
+    // Two seconds of the emulated subject, fed as they would arrive.
+    for _ in 0..40 {
+        h.arrive(30);
+    }
+    let head = h.app.world().resource::<Displayed>().time;
+    update_until(&mut h, "the simulation to reach the live head", |w| {
+        w.resource::<Simulator>()
+            .worker
+            .status()
+            .simulated_until
+            .is_some_and(|t| t >= head - 0.02)
+    });
+    h.app.update();
+    let ghost = h.app.world().resource::<GhostRobot>().0;
+    let live = simulated_at_playhead(h.app.world()).expect("a simulated state at the head");
+    let shown = h.app.world().resource::<Displayed>().time;
+    assert!(
+        shown - live.time < 0.03,
+        "the ghost lags {} s",
+        shown - live.time
+    );
+    let robot = h.app.world().get::<Robot>(ghost).expect("ghost robot");
+    assert_eq!(
+        robot.q[3],
+        f64::from(live.q[3]),
+        "the ghost shows the simulated posture"
+    );
+    assert!(live.event.is_none() && live.pelvis_error < 0.2, "{live:?}");
+
+    // Scrub back to the middle: the state shown is the track's at that time.
+    h.command(PlayheadCommand::Seek(600));
+    h.app.update();
+    let t = h.app.world().resource::<Displayed>().time;
+    let back = simulated_at_playhead(h.app.world()).expect("simulated state");
+    let sim = h.app.world().resource::<Simulator>();
+    assert_eq!(back, *sim.worker.track().at(t).unwrap());
+    assert!(t - back.time < 0.0051 && back.time <= t);
+
+    // Off: no ghost; on again: simulated again from the start of the pause buffer.
+    h.app.world_mut().resource_mut::<DynamicsSettings>().enabled = false;
+    h.app.update();
+    h.app.update();
+    assert!(simulated_at_playhead(h.app.world()).is_none());
+    assert!(
+        h.app
+            .world()
+            .resource::<Simulator>()
+            .worker
+            .track()
+            .is_empty()
+    );
+    h.app.world_mut().resource_mut::<DynamicsSettings>().enabled = true;
+    update_until(&mut h, "the simulation to be back at the playhead", |w| {
+        simulated_at_playhead(w).is_some_and(|s| s.time >= back.time)
+    });
+    let again = simulated_at_playhead(h.app.world()).unwrap();
+    assert_eq!(again, back, "the same input gives the same run");
+}
+
+#[test]
+fn restart_here_and_new_settings_do_what_they_say() {
+    use bip_dynamics::plugin::Simulator;
+    use bipmirror::app::simulated::RestartHere;
+    let mut h = harness_with(DynamicsSettings::default());
+    for _ in 0..20 {
+        h.arrive(30);
+    }
+    h.command(PlayheadCommand::Seek(300));
+    h.app.update();
+    let t = h.app.world().resource::<Displayed>().time;
+    update_until(&mut h, "the simulation to pass the playhead", |w| {
+        simulated_at_playhead(w).is_some()
+    });
+    h.app.world_mut().write_message(RestartHere);
+    update_until(&mut h, "the restart", |w| {
+        w.resource::<Simulator>().worker.status().restarts == 1
+            && simulated_at_playhead(w).is_some_and(|s| (s.time - t).abs() < 1e-6)
+    });
+    let placed = simulated_at_playhead(h.app.world()).unwrap();
+    assert_eq!(
+        placed.joint_rms, 0.0,
+        "placed on the kinematics at the playhead"
+    );
+
+    h.app.world_mut().resource_mut::<DynamicsSettings>().mu = 0.4;
+    update_until(&mut h, "the new settings", |w| {
+        w.resource::<Simulator>().worker.status().config.mu == 0.4
+    });
 }

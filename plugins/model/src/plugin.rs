@@ -78,6 +78,8 @@ pub struct RobotShape {
     pub side: Side,
     /// Bits of the coordinates that move this shape relative to the previous shape up the tree.
     pub driven_by: u32,
+    /// The robot (its root entity) the shape belongs to.
+    pub robot: Entity,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -135,6 +137,7 @@ pub fn spawn_robot(commands: &mut Commands, model: Arc<Model>) -> Entity {
                     kind,
                     side,
                     driven_by,
+                    robot: root,
                 },
                 ChildOf(frames[spec.solid]),
             ))

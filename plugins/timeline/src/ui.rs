@@ -1,12 +1,13 @@
 //! egui widgets of the timeline: the transport bar (play/pause, step, home/end, live, speed,
-//! loop range, scrub slider) and the plots under it (chosen joint angles, residual RMS, rank)
-//! with the playhead as a cursor; clicking a plot seeks. Widgets never change the playhead:
-//! they push [`PlayheadCommand`]s that the caller applies.
+//! loop range, scrub slider), a band under the slider showing how far something computed
+//! alongside (a simulation) has got, and the plots under it (chosen joint angles, the caller's
+//! own [`ExtraPlot`]s, residual RMS, rank) with the playhead as a cursor; clicking a plot seeks.
+//! Widgets never change the playhead: they push [`PlayheadCommand`]s that the caller applies.
 
 use crate::Timeline;
 use crate::playhead::{LoopMode, PlayState, PlayheadCommand};
 use crate::store::Channel;
-use egui_plot::{Line, Plot, PlotPoints, VLine};
+use egui_plot::{HLine, Line, Plot, PlotPoints, VLine};
 
 const SPEEDS: [(f64, &str); 5] = [
     (0.25, "¼×"),
@@ -116,6 +117,44 @@ pub fn transport_bar(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<Playh
     }
 }
 
+/// A thin band under the scrub slider, filled from the first frame up to `until` [s] (how far a
+/// computation alongside the frames has got), with `hover` as its tooltip.
+pub fn coverage_band(
+    ui: &mut egui::Ui,
+    timeline: &Timeline,
+    until: Option<f64>,
+    colour: egui::Color32,
+    hover: &str,
+) {
+    let store = &timeline.store;
+    let (Some(first), Some(last)) = (store.time(0), store.time(store.len().saturating_sub(1)))
+    else {
+        return;
+    };
+    let width = (ui.available_width() - 20.0).max(100.0);
+    let (rect, response) = ui.allocate_exact_size(egui::vec2(width, 5.0), egui::Sense::hover());
+    let painter = ui.painter();
+    painter.rect_filled(rect, 1.0, egui::Color32::from_gray(50));
+    let fraction = match until {
+        Some(t) if last > first => ((t - first) / (last - first)).clamp(0.0, 1.0) as f32,
+        Some(t) if t >= last => 1.0,
+        _ => 0.0,
+    };
+    let mut filled = rect;
+    filled.set_width(rect.width() * fraction);
+    painter.rect_filled(filled, 1.0, colour);
+    response.on_hover_text(hover);
+}
+
+/// A plot the caller adds under the joint angles, on the same time axis.
+pub struct ExtraPlot {
+    /// The plot's id and y-axis label.
+    pub id: &'static str,
+    pub lines: Vec<Line<'static>>,
+    /// Horizontal reference lines (guideline bands).
+    pub hlines: Vec<HLine>,
+}
+
 fn loop_controls(
     ui: &mut egui::Ui,
     timeline: &Timeline,
@@ -166,7 +205,7 @@ fn loop_controls(
 }
 
 /// Colour of the `k`-th chosen joint's line, and of its name in the joint picker (the legend).
-fn line_colour(k: usize) -> egui::Color32 {
+pub fn line_colour(k: usize) -> egui::Color32 {
     const COLOURS: [egui::Color32; 4] = [
         egui::Color32::LIGHT_BLUE,
         egui::Color32::LIGHT_RED,
@@ -197,21 +236,41 @@ impl PlotPanel {
         }
     }
 
-    /// The joint picker and the three plots (angles, residual, rank), stacked and linked in time.
-    pub fn show(&mut self, ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<PlayheadCommand>) {
-        let Some(i) = timeline.current() else { return };
+    /// The time window the plots show around the playhead: (start, end, playhead) [s].
+    pub fn window(&self, timeline: &Timeline) -> Option<(f64, f64, f64)> {
+        let i = timeline.current()?;
         let store = &timeline.store;
-        let t_now = store.time(i).unwrap_or(0.0);
-        let (t0, t1) = if timeline.span().growing && i + 1 == store.len() {
-            (t_now - self.window_s, t_now)
+        let t_now = store.time(i)?;
+        Some(if timeline.span().growing && i + 1 == store.len() {
+            (t_now - self.window_s, t_now, t_now)
         } else {
-            (t_now - self.window_s / 2.0, t_now + self.window_s / 2.0)
+            (
+                t_now - self.window_s / 2.0,
+                t_now + self.window_s / 2.0,
+                t_now,
+            )
+        })
+    }
+
+    /// The joint picker and the plots (angles, `extra`'s, residual, rank), stacked and linked in
+    /// time. `extra` gets the window (start, end) [s] and returns its plots.
+    pub fn show(
+        &mut self,
+        ui: &mut egui::Ui,
+        timeline: &Timeline,
+        extra: impl FnOnce(&[usize], (f64, f64)) -> Vec<ExtraPlot>,
+        out: &mut Vec<PlayheadCommand>,
+    ) {
+        let Some((t0, t1, t_now)) = self.window(timeline) else {
+            return;
         };
+        let store = &timeline.store;
         let range =
             store.index_at_time(t0).unwrap_or(0)..store.index_at_time(t1).map_or(0, |k| k + 1);
         self.joint_picker(ui);
+        let extra = extra(&self.chosen, (t0, t1));
         let view = PlotView {
-            height: ((ui.available_height() - 10.0) / 3.0).max(40.0),
+            height: ((ui.available_height() - 10.0) / (3 + extra.len()) as f32).max(30.0),
             window: (t0, t1),
             t_now,
         };
@@ -230,16 +289,27 @@ impl PlotPanel {
                 .unwrap_or_else(|| format!("q{}", q + 1));
             lines.push(Line::new(name, PlotPoints::from(deg)).color(line_colour(k)));
         }
-        view.plot(ui, "angle (°)", false, lines, timeline, out);
+        view.plot(ui, "angle (°)", false, lines, Vec::new(), timeline, out);
+        for p in extra {
+            view.plot(ui, p.id, false, p.lines, p.hlines, timeline, out);
+        }
         store.series(Channel::ResidualRms, range.clone(), 800, &mut self.buffer);
         let mm: Vec<[f64; 2]> = self.buffer.iter().map(|p| [p[0], p[1] * 1000.0]).collect();
         let residual =
             Line::new("residual RMS (mm)", PlotPoints::from(mm)).color(egui::Color32::ORANGE);
-        view.plot(ui, "RMS (mm)", false, vec![residual], timeline, out);
+        view.plot(
+            ui,
+            "RMS (mm)",
+            false,
+            vec![residual],
+            Vec::new(),
+            timeline,
+            out,
+        );
         store.series(Channel::Rank, range, 800, &mut self.buffer);
         let rank =
             Line::new("rank", PlotPoints::from(self.buffer.clone())).color(egui::Color32::WHITE);
-        view.plot(ui, "rank", true, vec![rank], timeline, out);
+        view.plot(ui, "rank", true, vec![rank], Vec::new(), timeline, out);
     }
 
     fn joint_picker(&mut self, ui: &mut egui::Ui) {
@@ -290,6 +360,7 @@ impl PlotView {
         id: &str,
         time_axis: bool,
         lines: Vec<Line<'static>>,
+        hlines: Vec<HLine>,
         timeline: &Timeline,
         out: &mut Vec<PlayheadCommand>,
     ) {
@@ -310,6 +381,9 @@ impl PlotView {
             plot_ui.set_plot_bounds_x(t0..=t1);
             for line in lines {
                 plot_ui.line(line);
+            }
+            for h in hlines {
+                plot_ui.hline(h);
             }
             plot_ui.vline(VLine::new("playhead", t_now).color(egui::Color32::RED));
             plot_ui.pointer_coordinate()
@@ -347,7 +421,17 @@ mod tests {
             let _ = ctx.run_ui(input, |ui| {
                 let mut out = Vec::new();
                 transport_bar(ui, timeline, &mut out);
-                panel.show(ui, timeline, &mut out);
+                coverage_band(ui, timeline, Some(5.0), egui::Color32::GREEN, "simulated");
+                let extra = |chosen: &[usize], (t0, t1): (f64, f64)| {
+                    assert_eq!(chosen, [2, 3, 6]);
+                    assert!(t0 < t1);
+                    vec![ExtraPlot {
+                        id: "extra",
+                        lines: vec![Line::new("x", PlotPoints::from(vec![[t0, 0.0], [t1, 1.0]]))],
+                        hlines: vec![HLine::new("band", 0.5)],
+                    }]
+                };
+                panel.show(ui, timeline, extra, &mut out);
                 right = ui.min_rect().right();
             });
         }

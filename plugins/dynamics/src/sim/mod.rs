@@ -329,6 +329,17 @@ impl Simulation {
         self.reference.push(time, q)
     }
 
+    /// The inverse dynamics of the reference at the start of the last step (the feedforward's
+    /// torques, the contact forces that best explain the kinematics and their residual).
+    pub fn reference_dynamics(&self) -> &FrameDynamics {
+        &self.frame_dynamics
+    }
+
+    /// The reference, giving the simulation up (to start another with other settings).
+    pub fn into_reference(self) -> Reference {
+        self.reference
+    }
+
     /// The state after the last step.
     pub fn state(&self) -> &SimState {
         &self.state

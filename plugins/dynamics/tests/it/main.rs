@@ -3,5 +3,8 @@
 mod alloc;
 mod contact;
 mod mjcf;
+#[cfg(feature = "bevy")]
+mod plugin;
 mod rnea;
 mod sim;
+mod worker;

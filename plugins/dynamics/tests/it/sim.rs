@@ -7,7 +7,7 @@ use bip_model::{Model, Q, standing};
 /// A squat with the soles flat on the ground: ankle dorsiflexion a, knee 2a, hip flexion a
 /// (trunk upright), the pelvis lowered to keep the feet where they are. `a` goes 0 → `depth` →
 /// 0 over `period` seconds, sampled at 100 Hz for `seconds`.
-fn squat(depth: f64, period: f64, seconds: f64) -> Reference {
+pub(crate) fn squat(depth: f64, period: f64, seconds: f64) -> Reference {
     let model = Model::bip2000();
     let mut data = model.new_data();
     let n = (seconds * 100.0) as usize + 1;

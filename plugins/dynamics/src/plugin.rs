@@ -1,0 +1,109 @@
+//! Bevy plugin of bip_dynamics: a simulated BIP beside the kinematic replay.
+//!
+//! The app writes a [`ReferencePosture`] for every posture of the session on screen (live or
+//! from a recording, in time order) and sets [`SimulationTarget`] to the time it shows. The
+//! simulation runs ahead on its own thread ([`Simulator`], a [`SimWorker`]), so stepping never
+//! holds a frame; [`SimulatedState`] is the track's sample at the target, the state the run went
+//! through at that time, however the playhead moved. No renderer is needed (tests run it under
+//! `MinimalPlugins`).
+
+use crate::sim::SimConfig;
+use crate::track::TrackSample;
+use crate::worker::SimWorker;
+use bevy::prelude::*;
+use bip_model::{Model, Q};
+use std::sync::Arc;
+
+/// At the live head the simulation is a few milliseconds behind (it waits for the next posture,
+/// then steps): the newest simulated state is shown up to this far behind the target [s];
+/// further, nothing is (the playhead is beyond what has been simulated).
+pub const MAX_SHOWN_LAG_S: f64 = 0.1;
+
+/// Systems that feed the simulation and read its state (in `Update`).
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct DynamicsSystems;
+
+/// A posture of the kinematic replay for the simulation to track.
+#[derive(Message, Clone, Copy, Debug)]
+pub struct ReferencePosture {
+    /// Time of the posture [s] (increasing from one message to the next).
+    pub time: f64,
+    pub q: Q,
+}
+
+/// The simulation thread; postures are dropped while it is off.
+#[derive(Resource)]
+pub struct Simulator {
+    pub worker: SimWorker,
+    pub enabled: bool,
+}
+
+/// The time the app shows [s]; `None`: nothing to show.
+#[derive(Resource, Default, Debug, Clone, Copy, PartialEq)]
+pub struct SimulationTarget(pub Option<f64>);
+
+/// The simulated robot at the target: `None` while off, or before the simulation got (within
+/// [`MAX_SHOWN_LAG_S`] of) there.
+#[derive(Resource, Default, Debug, Clone, Copy)]
+pub struct SimulatedState(pub Option<TrackSample>);
+
+/// Simulates BIP beside the kinematic replay.
+pub struct DynamicsPlugin {
+    pub model: Arc<Model>,
+    pub config: SimConfig,
+    pub enabled: bool,
+}
+
+impl Default for DynamicsPlugin {
+    fn default() -> Self {
+        Self {
+            model: Model::bip2000(),
+            config: SimConfig::default(),
+            enabled: true,
+        }
+    }
+}
+
+impl Plugin for DynamicsPlugin {
+    fn build(&self, app: &mut App) {
+        let worker = match SimWorker::start(self.model.clone(), self.config) {
+            Ok(w) => w,
+            Err(e) => {
+                error!("the simulation thread could not start: {e}");
+                return;
+            }
+        };
+        app.add_message::<ReferencePosture>()
+            .insert_resource(Simulator {
+                worker,
+                enabled: self.enabled,
+            })
+            .init_resource::<SimulationTarget>()
+            .init_resource::<SimulatedState>()
+            .add_systems(
+                Update,
+                (feed_references, show_simulated)
+                    .chain()
+                    .in_set(DynamicsSystems),
+            );
+    }
+}
+
+fn feed_references(sim: Res<Simulator>, mut postures: MessageReader<ReferencePosture>) {
+    for p in postures.read() {
+        if sim.enabled {
+            sim.worker.push_reference(p.time, p.q);
+        }
+    }
+}
+
+fn show_simulated(
+    sim: Res<Simulator>,
+    target: Res<SimulationTarget>,
+    mut shown: ResMut<SimulatedState>,
+) {
+    shown.0 = match (sim.enabled, target.0) {
+        (true, Some(t)) => sim.worker.track().covering(t, MAX_SHOWN_LAG_S).copied(),
+        _ => None,
+    };
+}

@@ -1,0 +1,191 @@
+//! The simulation thread and its track: a run fed posture by posture, at any pace, is the
+//! straight run; restarts, new settings, refused postures and clearing do what they say.
+
+use super::sim::squat;
+use bip_dynamics::sim::{EventKind, Reference, SimConfig, Simulation};
+use bip_dynamics::track::{SAMPLE_INTERVAL_S, SimTrack, TrackSample};
+use bip_dynamics::worker::SimWorker;
+use bip_model::{Model, standing};
+use std::time::Duration;
+
+const WAIT: Duration = Duration::from_secs(120);
+
+fn feed(worker: &SimWorker, reference: &Reference, pause_every: usize) {
+    for (i, (t, q)) in reference
+        .times()
+        .iter()
+        .zip(reference.postures())
+        .enumerate()
+    {
+        worker.push_reference(*t, *q);
+        if pause_every > 0 && i % pause_every == 0 {
+            // Let the thread catch up now and then, so postures arrive while it steps.
+            std::thread::sleep(Duration::from_millis(3));
+        }
+    }
+}
+
+fn config() -> SimConfig {
+    SimConfig {
+        snapshot_every: 0,
+        ..SimConfig::default()
+    }
+}
+
+#[test]
+fn a_run_fed_posture_by_posture_is_the_straight_run() {
+    let reference = squat(0.3, 1.0, 1.5);
+    let end = reference.span().1;
+    for pause_every in [0, 7] {
+        let mut straight = Simulation::new(Model::bip2000(), reference.clone(), config()).unwrap();
+        let worker = SimWorker::start(Model::bip2000(), config()).unwrap();
+        feed(&worker, &reference, pause_every);
+        worker.finish();
+        assert!(worker.wait_until(end, WAIT), "the thread reaches the end");
+        let track = worker.track();
+        let expected = (end / SAMPLE_INTERVAL_S).round() as usize + 1;
+        assert_eq!(track.len(), expected, "a sample every 5 ms from the start");
+        for i in 0..track.len() {
+            let s = track.get(i).unwrap();
+            straight.step_to(s.time);
+            assert!((straight.time() - s.time).abs() < 1e-9);
+            let sample = TrackSample::new(
+                straight.state(),
+                straight.reference_dynamics(),
+                &reference.sample(s.time).q,
+            );
+            assert_eq!(
+                *s, sample,
+                "sample {i} at {:.3} s (pause every {pause_every})",
+                s.time
+            );
+        }
+        let status = worker.status();
+        assert!(status.realtime_factor > 0.0 && status.falls == 0 && status.refused == 0);
+        assert!(
+            status.lag().is_some_and(|l| l < 1e-9),
+            "caught up: {:?}",
+            status.lag()
+        );
+    }
+}
+
+#[test]
+fn the_thread_stays_one_posture_behind_until_told_there_are_no_more() {
+    let reference = squat(0.2, 1.0, 0.5);
+    let worker = SimWorker::start(Model::bip2000(), config()).unwrap();
+    feed(&worker, &reference, 0);
+    let times = reference.times();
+    let before_last = times[times.len() - 2];
+    assert!(worker.wait_until(before_last, WAIT));
+    std::thread::sleep(Duration::from_millis(50));
+    let until = worker.status().simulated_until.unwrap();
+    assert!(
+        (until - before_last).abs() < 1e-6,
+        "held at the posture before the last: {until}"
+    );
+    worker.finish();
+    assert!(worker.wait_until(reference.span().1, WAIT));
+}
+
+#[test]
+fn restart_settings_refusals_and_clear() {
+    let reference = squat(0.3, 1.0, 1.0);
+    let end = reference.span().1;
+    let worker = SimWorker::start(Model::bip2000(), config()).unwrap();
+    feed(&worker, &reference, 0);
+    worker.finish();
+    assert!(worker.wait_until(end, WAIT));
+
+    // A NaN posture is refused and said; the run goes on.
+    let mut bad = standing();
+    bad[4] = f64::NAN;
+    worker.push_reference(end + 0.01, bad);
+    assert!(worker.wait_until(end, WAIT));
+    {
+        let s = worker.status();
+        assert_eq!(s.refused, 1);
+        assert!(
+            s.last_error
+                .as_deref()
+                .is_some_and(|e| e.contains("refused"))
+        );
+    }
+
+    // Restart at 0.5 s: the track is cut there and starts again on the kinematics.
+    worker.restart_at(0.5);
+    assert!(worker.wait_until(end, WAIT));
+    {
+        let track = worker.track();
+        let at = track.at(0.5).unwrap();
+        assert!((at.time - 0.5).abs() < 1e-9);
+        assert_eq!(at.joint_rms, 0.0, "placed on the kinematics");
+        assert_eq!(at.q[3], reference.sample(0.5).q[3] as f32);
+        assert!(
+            track.span().unwrap().1 >= end - 1e-6,
+            "simulated on to the end"
+        );
+        assert_eq!(worker.status().restarts, 1);
+    }
+
+    // New settings: simulated again from the first posture with them.
+    let mu = 0.3;
+    worker.configure(SimConfig { mu, ..config() });
+    assert!(worker.wait_until(end, WAIT));
+    assert_eq!(worker.status().config.mu, mu);
+    assert_eq!(worker.track().span().unwrap().0, 0.0);
+
+    worker.clear();
+    std::thread::sleep(Duration::from_millis(50));
+    assert!(worker.track().is_empty());
+    assert!(worker.status().simulated_until.is_none());
+}
+
+fn sample(time: f64) -> TrackSample {
+    TrackSample {
+        time,
+        q: [0.0; 21],
+        tau: [0.0; 15],
+        tau_kinematic: [0.0; 15],
+        grf_simulated: [0.0; 2],
+        grf_kinematic: [0.0; 2],
+        residual_n: 0.0,
+        assist_n: 0.0,
+        joint_rms: 0.0,
+        pelvis_error: 0.0,
+        event: Some(EventKind::Fell).filter(|_| time > 1e9),
+    }
+}
+
+#[test]
+fn track_lookup_cut_and_memory() {
+    let mut track = SimTrack::new();
+    assert!(track.at(0.0).is_none() && track.span().is_none());
+    let n = 10_000; // spans chunks
+    for i in 0..n {
+        track.push(sample(i as f64 * SAMPLE_INTERVAL_S));
+    }
+    track.push(sample(1.0)); // earlier than the last: ignored
+    assert_eq!(track.len(), n);
+    assert!(track.at(-0.001).is_none());
+    assert_eq!(track.index_at(0.0), Some(0));
+    assert_eq!(track.index_at(0.0074), Some(1));
+    assert_eq!(track.index_at(0.010), Some(2));
+    assert_eq!(track.index_at(1e6), Some(n - 1));
+    assert_eq!(track.range(1.0, 2.0, 10).count(), 21);
+    let last = (n - 1) as f64 * SAMPLE_INTERVAL_S;
+    assert!(track.covering(last + 0.004, 0.005).is_some());
+    assert!(
+        track.covering(last + 0.006, 0.005).is_none(),
+        "not simulated that far"
+    );
+    let bytes = track.heap_bytes();
+    assert!(bytes >= n * size_of::<TrackSample>() && bytes < 2 * n * size_of::<TrackSample>());
+    track.truncate_from(25.0); // sample 5000 and after go
+    assert_eq!(track.len(), 5000);
+    assert!((track.span().unwrap().1 - 4999.0 * SAMPLE_INTERVAL_S).abs() < 1e-9);
+    track.push(sample(25.0));
+    assert_eq!(track.len(), 5001);
+    track.truncate_from(0.0);
+    assert!(track.is_empty());
+}
