@@ -14,10 +14,11 @@ use bevy::prelude::*;
 use bip_model::{Model, Q};
 use std::sync::Arc;
 
-/// At the live head the simulation is a few milliseconds behind (it waits for the next posture,
-/// then steps): the newest simulated state is shown up to this far behind the target [s];
-/// further, nothing is (the playhead is beyond what has been simulated).
-pub const MAX_SHOWN_LAG_S: f64 = 0.1;
+/// At the live head the simulation is behind (it waits for the next posture, then steps, at a
+/// few times real time): the newest simulated state is shown up to this far behind the target
+/// [s] (the HUD says how far); further, nothing is (the playhead is beyond what has been
+/// simulated).
+pub const MAX_SHOWN_LAG_S: f64 = 5.0;
 
 /// Systems that feed the simulation and read its state (in `Update`).
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -69,7 +70,7 @@ impl Plugin for DynamicsPlugin {
         let worker = match SimWorker::start(self.model.clone(), self.config) {
             Ok(w) => w,
             Err(e) => {
-                error!("the simulation thread could not start: {e}");
+                eprintln!("bipmirror: the simulation thread could not start: {e}");
                 return;
             }
         };

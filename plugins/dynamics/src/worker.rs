@@ -6,7 +6,7 @@
 //! Settings changes rebuild the simulation from the postures it has (the track restarts from
 //! the first one); a restart at a time places the robot back on the kinematics there and drops
 //! the track after it. Postures closer than [`REFERENCE_INTERVAL_S`] to the previous one are
-//! skipped, so a 600 Hz stream is tracked at 200 Hz (memory: see `docs/dynamics.md`). The
+//! skipped, so a 600 Hz stream is tracked at 200 Hz (memory: see `docs/comparison.md`). The
 //! simulation's own snapshot cache is off: the track is what is kept.
 
 use crate::sim::{Reference, SimConfig, Simulation};

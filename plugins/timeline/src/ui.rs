@@ -269,8 +269,12 @@ impl PlotPanel {
             store.index_at_time(t0).unwrap_or(0)..store.index_at_time(t1).map_or(0, |k| k + 1);
         self.joint_picker(ui);
         let extra = extra(&self.chosen, (t0, t1));
+        // Each plot's share of the panel, less the spacing between them (otherwise the panel
+        // grows by that spacing every frame).
+        let n = (3 + extra.len()) as f32;
+        let spacing = ui.spacing().item_spacing.y + 4.0;
         let view = PlotView {
-            height: ((ui.available_height() - 10.0) / (3 + extra.len()) as f32).max(30.0),
+            height: ((ui.available_height() - 10.0 - n * spacing) / n).max(24.0),
             window: (t0, t1),
             t_now,
         };
