@@ -10,7 +10,7 @@ use super::simulated::{DynamicsSettings, GainsPreset, RestartHere};
 use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use bevy_egui::egui;
-use bip_dynamics::plugin::{SimulatedState, Simulator};
+use bip_dynamics::plugin::{SimulatedState, SimulationTarget, Simulator};
 use bip_dynamics::sim::NJ;
 use bip_dynamics::track::{SimTrack, TrackSample};
 use bip_timeline::ui::{ExtraPlot, line_colour};
@@ -29,6 +29,8 @@ pub struct DynamicsView<'w, 's> {
     pub settings: ResMut<'w, DynamicsSettings>,
     pub sim: Option<Res<'w, Simulator>>,
     pub shown: Res<'w, SimulatedState>,
+    pub target: Res<'w, SimulationTarget>,
+    pub plates: Option<Res<'w, super::forces::MeasuredPlates>>,
     pub restart: MessageWriter<'w, RestartHere>,
     peak: Local<'s, Peak>,
 }
@@ -160,7 +162,19 @@ impl DynamicsView<'_, '_> {
                 }
             } else {
                 ui.label("at the playhead");
-                ui.label("not simulated yet");
+                match (self.target.0, status.simulated_until) {
+                    // Beyond the simulated range: how far the simulation has still to go.
+                    (Some(t), until) if t > 0.0 => {
+                        let done = until.unwrap_or(0.0);
+                        ui.add(
+                            egui::ProgressBar::new((done / t).clamp(0.0, 1.0) as f32)
+                                .text(format!("simulating… {done:.1} / {t:.1} s")),
+                        );
+                    }
+                    _ => {
+                        ui.label("not simulated yet");
+                    }
+                }
                 ui.end_row();
             }
             let p = f64::from(peak);
@@ -253,6 +267,17 @@ impl DynamicsView<'_, '_> {
                 series(&|s| f64::from(s.grf_simulated[k])),
                 c,
                 true,
+            ));
+        }
+        if let Some(p) = self.plates.as_deref()
+            && let Some(w) = p.weight_n
+        {
+            let scale = weight_n / w;
+            grf.push(line(
+                format!("plates × {scale:.2} (BIP / subject ≈ {:.0} kg)", w / 9.81),
+                p.vertical(window, MAX_POINTS, scale),
+                egui::Color32::from_rgb(255, 216, 51),
+                false,
             ));
         }
         let residual = vec![

@@ -7,7 +7,7 @@ use super::camera::UiCapture;
 use super::comparison::{DynamicsView, ghost_colour};
 use super::save::save_session;
 use super::scene::SceneToggles;
-use super::session::{self, AppMode, Displayed, ReplaySession};
+use super::session::{self, AppMode, Displayed, ReplayOptions, ReplaySession};
 use super::{LiveHandle, MirrorModel};
 use bevy::camera::Viewport;
 use bevy::camera::visibility::RenderLayers;
@@ -37,6 +37,7 @@ struct HudState {
 #[derive(SystemParam)]
 struct Panels<'w, 's> {
     toggles: ResMut<'w, SceneToggles>,
+    replay_options: ResMut<'w, ReplayOptions>,
     diagnostics: Res<'w, DiagnosticsStore>,
     dynamics: DynamicsView<'w, 's>,
 }
@@ -136,11 +137,13 @@ fn draw_hud(
                     hud,
                     *mode.get(),
                     replay.as_deref(),
+                    &mut panels.replay_options,
                     &mut model,
                     has_live_source(&status),
                 );
                 source_section(ui, &status, *mode.get(), replay.as_deref());
                 solver_section(ui, &shown, &model);
+                residuals_section(ui, &shown);
                 panels.dynamics.section(ui, weight_n);
                 display_section(ui, &mut panels.toggles, &panels.diagnostics);
             });
@@ -151,7 +154,10 @@ fn draw_hud(
         .resizable(true)
         .show(&mut root, |ui| {
             if let Some(t) = &timeline {
-                transport_bar(ui, t, &mut hud.commands);
+                // A recording that fits no marker set is shown unsolved: nothing is computing.
+                let solving = *mode.get() == AppMode::Live
+                    || replay.as_deref().is_some_and(|r| r.solve.is_some());
+                transport_bar(ui, t, solving, &mut hud.commands);
                 let until = panels.dynamics.simulated_until();
                 if until.is_some() {
                     let hover = format!("simulated up to {:.2} s", until.unwrap_or(0.0));
@@ -227,6 +233,7 @@ fn session_section(
     hud: &mut HudState,
     mode: AppMode,
     replay: Option<&ReplaySession>,
+    replay_options: &mut ReplayOptions,
     model: &mut MirrorModel,
     has_live: bool,
 ) {
@@ -236,13 +243,29 @@ fn session_section(
             ui.label(format!("recording: {}", r.name));
             if let Some(s) = &r.solve {
                 let (done, total) = s.progress();
-                ui.add(
-                    egui::ProgressBar::new(done as f32 / total.max(1) as f32)
-                        .text(format!("solved {done} / {total}")),
-                );
+                if s.is_calibrating() {
+                    ui.horizontal(|ui| {
+                        ui.spinner();
+                        ui.label("calibrating the subject on a window of the recording…");
+                    });
+                } else {
+                    ui.add(
+                        egui::ProgressBar::new(done as f32 / total.max(1) as f32)
+                            .text(format!("solved {done} / {total}")),
+                    );
+                }
+                if let Some(e) = s.failure() {
+                    ui.colored_label(egui::Color32::LIGHT_RED, e);
+                }
             }
             if let Some(e) = &r.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, e);
+            }
+            if !r.postures_only {
+                set_chooser(ui, commands, r, replay_options);
+            }
+            for note in &r.notes {
+                ui.colored_label(egui::Color32::YELLOW, note);
             }
             if has_live && ui.button("back to live").clicked() {
                 commands.queue(session::go_live);
@@ -260,14 +283,12 @@ fn session_section(
         );
         if ui.button("open").clicked() {
             let path = std::path::PathBuf::from(hud.open_path.trim());
-            match bip_capture::files::read(&path, &Default::default()) {
-                Ok(rec) => {
-                    let name = path.display().to_string();
-                    commands
-                        .queue(move |world: &mut World| session::enter_replay(world, name, rec));
+            match session::Opened::read(&path) {
+                Ok(opened) => {
+                    commands.queue(move |world: &mut World| opened.enter(world));
                     hud.message.clear();
                 }
-                Err(e) => hud.message = format!("{}: {e}", path.display()),
+                Err(e) => hud.message = e,
             }
         }
     });
@@ -293,16 +314,9 @@ fn session_section(
                 .logarithmic(true)
                 .text("prior weight"),
         );
-        ui.horizontal(|ui| {
-            ui.label(format!("markers: {}", model.set.name()));
-            let m = model.model.clone();
-            if ui.small_button("report13").clicked() {
-                model.set = bip_model::MarkerSet::report13(&m);
-            }
-            if ui.small_button("all19").clicked() {
-                model.set = bip_model::MarkerSet::all19(&m);
-            }
-        });
+        if mode == AppMode::Live {
+            ui.label(format!("live markers: {}", model.set.name()));
+        }
         if mode == AppMode::Replay && ui.button("solve again").clicked() {
             commands.queue(session::resolve_replay);
         }
@@ -327,6 +341,109 @@ fn session_section(
     if !hud.message.is_empty() {
         ui.label(&hud.message);
     }
+    ui.separator();
+}
+
+/// The recording's marker set, how its labels fit it, and a choice of another (or detection).
+fn set_chooser(
+    ui: &mut egui::Ui,
+    commands: &mut Commands,
+    replay: &ReplaySession,
+    options: &mut ReplayOptions,
+) {
+    let shown = replay.set.as_ref().map_or("none", |s| s.name());
+    let how = if options.markers.is_some() {
+        "chosen"
+    } else if options.subject.is_some() {
+        "the subject's"
+    } else {
+        "detected"
+    };
+    ui.horizontal(|ui| {
+        ui.label("markers:");
+        let mut choice = options.markers.clone();
+        egui::ComboBox::from_id_salt("marker-set")
+            .selected_text(format!("{shown} ({how})"))
+            .show_ui(ui, |ui| {
+                ui.selectable_value(&mut choice, None, "detect from the labels");
+                for name in bip_model::BUILTIN_NAMES {
+                    ui.selectable_value(&mut choice, Some(name.to_string()), name);
+                }
+            });
+        if choice != options.markers {
+            options.markers = choice;
+            commands.queue(session::resolve_replay);
+        }
+    });
+    if let Some(m) = &replay.matching {
+        let missing: Vec<&str> = m
+            .missing_required
+            .iter()
+            .chain(&m.missing_optional)
+            .map(String::as_str)
+            .collect();
+        ui.label(format!(
+            "{} found, {} missing, {} unused",
+            m.found.len(),
+            missing.len(),
+            m.unused.len()
+        ))
+        .on_hover_text(format!(
+            "missing: {}\nunused (not in the set): {}",
+            if missing.is_empty() {
+                "none".into()
+            } else {
+                missing.join(" ")
+            },
+            if m.unused.is_empty() {
+                "none".into()
+            } else {
+                m.unused.join(" ")
+            }
+        ));
+    }
+}
+
+/// Each marker's residual on the frame on screen (observed − where the model puts it), largest
+/// first; markers of the set hidden on this frame are counted.
+fn residuals_section(ui: &mut egui::Ui, shown: &Displayed) {
+    let Some(labels) = &shown.labels else { return };
+    let mut seen: Vec<(&str, f32)> = Vec::new();
+    let mut hidden = 0;
+    for ((label, o), p) in labels.iter().zip(&shown.observed).zip(&shown.predicted) {
+        match (o, p) {
+            (Some(o), Some(p)) => seen.push((label, o.distance(*p) * 1e3)),
+            (None, Some(_)) => hidden += 1,
+            _ => {}
+        }
+    }
+    if seen.is_empty() && hidden == 0 {
+        return;
+    }
+    seen.sort_by(|a, b| b.1.total_cmp(&a.1));
+    egui::CollapsingHeader::new(format!(
+        "marker residuals ({} seen, {hidden} hidden)",
+        seen.len()
+    ))
+    .id_salt("residuals")
+    .show(ui, |ui| {
+        egui::Grid::new("marker-residuals")
+            .num_columns(2)
+            .show(ui, |ui| {
+                for (label, mm) in seen.iter().take(12) {
+                    ui.label(*label);
+                    let colour = if *mm > 40.0 {
+                        egui::Color32::LIGHT_RED
+                    } else if *mm > 20.0 {
+                        egui::Color32::YELLOW
+                    } else {
+                        egui::Color32::GRAY
+                    };
+                    ui.colored_label(colour, format!("{mm:.1} mm"));
+                    ui.end_row();
+                }
+            });
+    });
     ui.separator();
 }
 
@@ -488,6 +605,7 @@ fn display_section(ui: &mut egui::Ui, toggles: &mut SceneToggles, diagnostics: &
         ui.checkbox(&mut toggles.axes, "axes");
         ui.checkbox(&mut toggles.labels, "labels");
         ui.checkbox(&mut toggles.path, "path");
+        ui.checkbox(&mut toggles.forces, "ground forces");
     });
     let fps = diagnostics
         .get(&FrameTimeDiagnosticsPlugin::FPS)

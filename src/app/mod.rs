@@ -4,6 +4,7 @@
 
 pub mod camera;
 pub mod comparison;
+pub mod forces;
 pub mod gpu;
 pub mod hud;
 pub mod markers;
@@ -17,7 +18,6 @@ use crate::pipeline::LivePipeline;
 use crate::pipeline::source::SourceSpec;
 use bevy::prelude::*;
 use bevy::state::app::StatesPlugin;
-use bip_capture::files::Recording;
 use bip_capture::plugin::CapturePlugin;
 use bip_model::plugin::{ModelPlugin, spawn_robot};
 use bip_model::{MarkerSet, Model};
@@ -40,12 +40,12 @@ pub enum Launch {
         cfg: SolverConfig,
         dynamics: DynamicsSettings,
     },
-    /// A recording, solved in the background.
+    /// A recording, solved in the background, or a posture file.
     Replay {
-        name: String,
-        recording: Recording,
+        opened: session::Opened,
         model: Arc<Model>,
-        set: MarkerSet,
+        /// Its marker set (named or detected) and subject.
+        options: session::ReplayOptions,
         cfg: SolverConfig,
         dynamics: DynamicsSettings,
     },
@@ -134,6 +134,7 @@ impl Plugin for MirrorRenderPlugin {
             markers::MarkersPlugin,
             camera::OrbitCameraPlugin,
             hud::HudPlugin,
+            forces::ForcesPlugin,
         ));
         if let Some(plan) = &self.screenshot {
             app.add_plugins(screenshot::ScreenshotPlugin {
@@ -169,23 +170,25 @@ pub fn run(launch: Launch, screenshot: Option<ScreenshotPlan>) -> Result<(), Box
                 .insert_resource(LiveHandle(pipeline));
         }
         Launch::Replay {
-            name,
-            recording,
+            opened,
             model,
-            set,
+            options,
             cfg,
             dynamics,
         } => {
+            // No live source: the live marker set is only the default one.
+            let set = MarkerSet::report13(&model);
             app.add_plugins(MirrorRenderPlugin { screenshot })
                 .add_plugins(MirrorCorePlugin {
                     model: MirrorModel { model, set, cfg },
                     dynamics,
                 })
+                .insert_resource(options)
                 .add_systems(Startup, {
-                    let mut pending = Some((name, recording));
+                    let mut pending = Some(opened);
                     move |world: &mut World| {
-                        if let Some((name, recording)) = pending.take() {
-                            session::enter_replay(world, name, recording);
+                        if let Some(opened) = pending.take() {
+                            opened.enter(world);
                         }
                     }
                 });

@@ -3,16 +3,16 @@
 //! opening such a session again (`bipmirror view SESSION.json`).
 
 use super::MirrorModel;
+use super::session::{AppMode, ReplaySession};
 use super::simulated::DynamicsSettings;
-use bevy::prelude::World;
+use bevy::prelude::{State, World};
 use bip_capture::MarkerFrame;
-use bip_capture::files::{Format, Recording};
+use bip_capture::files::{Event, Format, Recording};
 use bip_model::{MarkerSet, Model, NQ};
 use bip_posture::SolverConfig;
 use bip_timeline::Timeline;
 use bip_timeline::plugin::SessionTimeline;
 use std::error::Error;
-use std::fmt::Write as _;
 use std::path::Path;
 
 /// The settings file of a saved session: what [`save_session`] writes and [`open_session`] reads.
@@ -29,14 +29,15 @@ struct SessionSettings {
     dynamics: DynamicsSettings,
 }
 
-/// Coordinates that are lengths (pelvis translation q16..q18, dimensions q22..q25).
-fn is_length(i: usize) -> bool {
-    (15..18).contains(&i) || i >= 21
-}
-
 /// Writes `<base>.c3d`, `<base>.mot` and `<base>.json`; returns what was written.
 pub fn save_session(world: &mut World, base: &Path) -> Result<String, Box<dyn Error>> {
     let model = world.resource::<MirrorModel>().clone();
+    // A recording on screen was solved with its own set (named or detected).
+    let set_name = world
+        .get_resource::<ReplaySession>()
+        .filter(|_| world.resource::<State<AppMode>>().get() == &AppMode::Replay)
+        .and_then(|r| r.set.as_ref())
+        .map_or_else(|| model.set.name().to_string(), |s| s.name().to_string());
     let timeline = world
         .get_resource::<SessionTimeline>()
         .ok_or("no session to save yet")?;
@@ -50,7 +51,7 @@ pub fn save_session(world: &mut World, base: &Path) -> Result<String, Box<dyn Er
     )?;
     let json = base.with_extension("json");
     let settings = SessionSettings {
-        marker_set: model.set.name().to_string(),
+        marker_set: set_name,
         labels: recording.labels.to_vec(),
         rate_hz: recording.rate_hz,
         frames: recording.frames.len(),
@@ -82,35 +83,32 @@ pub fn recording_of(t: &Timeline) -> Recording {
             f
         })
         .collect();
-    Recording::new(labels, t.rate_hz(), frames, Format::C3d)
+    let mut recording = Recording::new(labels, t.rate_hz(), frames, Format::C3d);
+    recording.events = t
+        .marks()
+        .iter()
+        .map(|m| Event {
+            label: m.label.clone(),
+            context: m.context.clone(),
+            description: String::new(),
+            time_s: m.time,
+        })
+        .collect();
+    recording
 }
 
-/// The solved frames as `.mot` text.
+/// The solved frames as `.mot` text (the same writer as `bipmirror solve`: named coordinates,
+/// then the clinical angles).
 pub fn motion_text(t: &Timeline, model: &Model, name: &str) -> String {
-    let n = t.store.solved();
-    let mut s = format!(
-        "{name}\nversion=1\nnRows={n}\nnColumns={}\ninDegrees=yes\nendheader\ntime",
-        NQ + 1
-    );
-    for i in 0..NQ {
-        s.push('\t');
-        s.push_str(model.q_name(i));
-    }
-    s.push('\n');
     let mut q = [0.0; NQ];
-    for k in 0..n {
-        let (Some(p), Some(time)) = (t.store.posture(k), t.store.time(k)) else {
-            continue;
-        };
-        p.q_into(&mut q);
-        let _ = write!(s, "{time:.6}");
-        for (i, v) in q.iter().enumerate() {
-            let v = if is_length(i) { *v } else { v.to_degrees() };
-            let _ = write!(s, "\t{v:.6}");
-        }
-        s.push('\n');
-    }
-    s
+    let rows: Vec<(f64, bip_model::Q)> = (0..t.store.solved())
+        .filter_map(|k| {
+            let (p, time) = (t.store.posture(k)?, t.store.time(k)?);
+            p.q_into(&mut q);
+            Some((time, q))
+        })
+        .collect();
+    bip_posture::clinical::mot_text(model, name, &rows)
 }
 
 /// Whether `path` names a saved session (the `.json` of the three files).

@@ -28,6 +28,8 @@ pub struct SceneToggles {
     pub axes: bool,
     pub labels: bool,
     pub path: bool,
+    /// Ground forces (a recording's force plates).
+    pub forces: bool,
 }
 
 impl Default for SceneToggles {
@@ -39,6 +41,7 @@ impl Default for SceneToggles {
             axes: false,
             labels: false,
             path: true,
+            forces: true,
         }
     }
 }

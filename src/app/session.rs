@@ -3,20 +3,23 @@
 //! from a background solve, watchable while it runs. Each update, the frame on the playhead is
 //! shown: the robot takes its posture and [`Displayed`] holds its markers and the model's fit.
 
+use super::forces::MeasuredPlates;
 use super::{MirrorModel, MirrorRobot};
 use crate::pipeline::background::BackgroundSolve;
+use crate::pipeline::recording::{RecordingPlan, RecordingSolver};
 use crate::pipeline::summary;
 use bevy::prelude::*;
 use bip_capture::MarkerFrame;
-use bip_capture::files::Recording;
+use bip_capture::files::{ForcePlates, Recording};
 use bip_capture::plugin::SourceStatus;
+use bip_dynamics::series::PostureSeries;
 use bip_model::plugin::{Robot, to_vec3};
-use bip_model::{Data, NQ, Q, standing};
-use bip_posture::Solver;
+use bip_model::{Data, MarkerSet, NQ, Q, SetMatch, standing};
+use bip_posture::Subject;
 use bip_posture::plugin::PostureSolved;
-use bip_timeline::Timeline;
 use bip_timeline::plugin::{SessionTimeline, TimelineSystems};
 use bip_timeline::store::SolveSummary;
+use bip_timeline::{Mark, Timeline};
 use std::sync::Arc;
 
 /// Playback rate of a live timeline when the source does not say (the OPTOTRAK's).
@@ -41,8 +44,24 @@ pub struct ReplaySession {
     pub frames: Arc<[MarkerFrame]>,
     pub rate_hz: f64,
     pub solve: Option<BackgroundSolve>,
-    /// Why the recording cannot be solved (labels that do not fit the marker set).
+    /// The marker set it is solved with (named, the subject's or detected), once chosen.
+    pub set: Option<MarkerSet>,
+    /// Which markers of that set the recording has, lacks, and does not use.
+    pub matching: Option<SetMatch>,
+    /// Things to know about the set and subject, one line each.
+    pub notes: Vec<String>,
+    /// Why the recording cannot be solved (labels that fit no marker set, …).
     pub error: Option<String>,
+    /// A posture file: postures given, no markers to solve.
+    pub postures_only: bool,
+}
+
+/// How recordings are solved in the window (`view --markers --subject`; the HUD changes the set).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct ReplayOptions {
+    /// A built-in set or a set file; `None`: the subject's set, else detected from the labels.
+    pub markers: Option<String>,
+    pub subject: Option<Subject>,
 }
 
 /// The frame on screen.
@@ -75,6 +94,7 @@ impl Plugin for SessionPlugin {
     fn build(&self, app: &mut App) {
         app.init_state::<AppMode>()
             .init_resource::<Displayed>()
+            .init_resource::<ReplayOptions>()
             .configure_sets(
                 Update,
                 SessionSystems::Store
@@ -160,16 +180,19 @@ fn drain_background_solve(
     }
 }
 
-/// Labels mapped to set points, cached per label list.
+/// Labels mapped to set points, cached per label list and set.
 #[derive(Default)]
 struct LabelMap {
     labels: Option<Arc<[String]>>,
+    set_name: String,
     set_index: Vec<Option<usize>>,
 }
 
 fn show_current_frame(
     timeline: Option<Res<SessionTimeline>>,
     model: Res<MirrorModel>,
+    mode: Res<State<AppMode>>,
+    replay: Option<Res<ReplaySession>>,
     robot: Option<Res<MirrorRobot>>,
     mut robots: Query<&mut Robot>,
     mut shown: ResMut<Displayed>,
@@ -180,9 +203,15 @@ fn show_current_frame(
     let store = &timeline.store;
     let Some(i) = timeline.current() else { return };
     let labels = timeline.labels();
-    if map.labels.as_ref().is_none_or(|l| !Arc::ptr_eq(l, labels)) {
-        map.set_index = labels.iter().map(|l| model.set.index_of(l)).collect();
+    // A recording is solved with its own set; live frames with the pipeline's.
+    let set = match (mode.get(), replay.as_deref()) {
+        (AppMode::Replay, Some(ReplaySession { set: Some(s), .. })) => s,
+        _ => &model.set,
+    };
+    if map.labels.as_ref().is_none_or(|l| !Arc::ptr_eq(l, labels)) || map.set_name != set.name() {
+        map.set_index = labels.iter().map(|l| set.index_of(l)).collect();
         map.labels = Some(labels.clone());
+        map.set_name = set.name().to_string();
         shown.labels = Some(labels.clone());
     }
     let Some(raw) = store.raw(i) else { return };
@@ -210,7 +239,7 @@ fn show_current_frame(
     shown.q = q;
     let data = data.get_or_insert_with(|| model.model.new_data());
     model.model.forward_kinematics(data, &q);
-    let points = model.set.points();
+    let points = set.points();
     let Displayed { predicted, .. } = &mut *shown;
     for (slot, s) in predicted.iter_mut().zip(&map.set_index) {
         *slot = s.map(|s| to_vec3(&model.model.point_position(data, &q, &points[s])));
@@ -221,9 +250,63 @@ fn show_current_frame(
     }
 }
 
+/// A file opened in the window: a marker recording (with its force plates in model axes, if
+/// any) or a posture file.
+pub enum Opened {
+    Recording {
+        name: String,
+        recording: Recording,
+        plates: Option<ForcePlates>,
+    },
+    Postures {
+        name: String,
+        series: PostureSeries,
+    },
+}
+
+impl Opened {
+    /// Reads `path`: a posture file (`solve`'s CSV, our `.mot`), else a recording and its
+    /// plates. The error is one line naming the file.
+    pub fn read(path: &std::path::Path) -> Result<Opened, String> {
+        let name = path.display().to_string();
+        let model = bip_model::Model::bip2000();
+        if let Some(series) = crate::pipeline::postures::read(path, &model)? {
+            return Ok(Opened::Postures { name, series });
+        }
+        let (recording, plates) = bip_capture::files::read_with_plates(path, &Default::default())
+            .map_err(|e| e.to_string())?;
+        let plates =
+            (!plates.plates.is_empty()).then(|| plates.to_model(&recording.source.conversion));
+        Ok(Opened::Recording {
+            name,
+            recording,
+            plates,
+        })
+    }
+
+    /// Puts it on screen ([`enter_replay`] or [`enter_postures`]).
+    pub fn enter(self, world: &mut World) {
+        match self {
+            Opened::Recording {
+                name,
+                recording,
+                plates,
+            } => {
+                let t0 = recording.frames.first().map_or(0.0, |f| f.time);
+                enter_replay(world, name, recording);
+                if let Some(p) = plates {
+                    world.insert_resource(MeasuredPlates::new(p, t0));
+                }
+            }
+            Opened::Postures { name, series } => enter_postures(world, name, &series),
+        }
+    }
+}
+
 /// Shows a recording: the live timeline (if any) is parked and keeps growing, the recording's
 /// frames are stored and solved in the background.
 pub fn enter_replay(world: &mut World, name: String, recording: Recording) {
+    world.remove_resource::<MeasuredPlates>();
     let mode = world
         .get_resource::<State<AppMode>>()
         .map_or(AppMode::Live, |s| *s.get());
@@ -241,6 +324,17 @@ pub fn enter_replay(world: &mut World, name: String, recording: Recording) {
             warn!("{name}: frame {} not shown: {e}", f.frame_no);
         }
     }
+    timeline.set_marks(
+        recording
+            .events
+            .iter()
+            .map(|e| Mark {
+                time: e.time_s,
+                label: e.label.clone(),
+                context: e.context.clone(),
+            })
+            .collect(),
+    );
     let frames: Arc<[MarkerFrame]> = recording.frames.into();
     world.insert_resource(SessionTimeline(timeline));
     world.insert_resource(ReplaySession {
@@ -248,7 +342,11 @@ pub fn enter_replay(world: &mut World, name: String, recording: Recording) {
         frames,
         rate_hz: recording.rate_hz,
         solve: None,
+        set: None,
+        matching: None,
+        notes: Vec::new(),
         error: None,
+        postures_only: false,
     });
     resolve_replay(world);
     world
@@ -256,34 +354,100 @@ pub fn enter_replay(world: &mut World, name: String, recording: Recording) {
         .set(AppMode::Replay);
 }
 
-/// Solves the recording on screen again with the current [`MirrorModel`] settings.
+/// Shows a posture file (`solve`'s CSV or our `.mot`): a kinematic replay without markers,
+/// simulated as a recording is. The live timeline (if any) is parked.
+pub fn enter_postures(world: &mut World, name: String, series: &PostureSeries) {
+    world.remove_resource::<MeasuredPlates>();
+    let mode = world
+        .get_resource::<State<AppMode>>()
+        .map_or(AppMode::Live, |s| *s.get());
+    if mode == AppMode::Live
+        && let Some(live) = world.remove_resource::<SessionTimeline>()
+    {
+        world.insert_resource(ParkedLive(live.0));
+    }
+    let rate_hz = crate::pipeline::postures::rate_hz(series);
+    let labels: Arc<[String]> = Vec::new().into();
+    let mut timeline = Timeline::recording(labels, NQ, rate_hz);
+    // Postures given, not solved: nothing is flagged.
+    let given = SolveSummary {
+        converged: true,
+        ..SolveSummary::default()
+    };
+    for (k, (t, q)) in series.time.iter().zip(&series.q).enumerate() {
+        let stored = timeline
+            .store
+            .push_frame(*t, k as u64, 0, &[])
+            .and_then(|_| timeline.store.push_posture(q, given));
+        if let Err(e) = stored {
+            warn!("{name}: row {} not shown: {e}", k + 1);
+            break;
+        }
+    }
+    world.insert_resource(SessionTimeline(timeline));
+    world.insert_resource(ReplaySession {
+        name,
+        frames: Vec::new().into(),
+        rate_hz,
+        solve: None,
+        set: None,
+        matching: None,
+        notes: vec!["a posture file: no markers, the postures as they are".into()],
+        error: None,
+        postures_only: true,
+    });
+    world
+        .resource_mut::<NextState<AppMode>>()
+        .set(AppMode::Replay);
+}
+
+/// Solves the recording on screen again with the current [`MirrorModel`] solver settings and
+/// [`ReplayOptions`]: the set is chosen (or the reason none fits said) at once, the calibration
+/// and the frames are solved in the background.
 pub fn resolve_replay(world: &mut World) {
     let model = world.resource::<MirrorModel>().clone();
+    let options = world.resource::<ReplayOptions>().clone();
     let Some(mut replay) = world.remove_resource::<ReplaySession>() else {
         return;
     };
+    if replay.postures_only {
+        // A posture file: nothing to solve, its postures stay.
+        world.insert_resource(replay);
+        return;
+    }
     replay.solve = None; // cancels the running solve before its postures are cleared
     if let Some(mut t) = world.get_resource_mut::<SessionTimeline>() {
         t.store.clear_postures();
     }
-    let solver = Solver::new(model.model.clone(), model.set.clone(), model.cfg);
-    let labels = replay.frames.first().map(|f| f.labels.clone());
-    replay.error = match labels.map(|l| solver.check_labels(&l)) {
-        Some(Err(e)) => Some(e.to_string()),
-        None => Some("the recording has no frames".into()),
-        Some(Ok(())) => match BackgroundSolve::start(replay.frames.clone(), solver) {
-            Ok(s) => {
-                replay.solve = Some(s);
-                None
-            }
-            Err(e) => Some(format!("could not start solving: {e}")),
-        },
+    let plan = RecordingPlan {
+        markers: options.markers,
+        subject: options.subject,
+        cfg: model.cfg,
     };
+    let ready = match replay.frames.first() {
+        None => Err("the recording has no frames".to_string()),
+        Some(f) => RecordingSolver::new(&model.model, &plan, &f.labels),
+    };
+    (replay.set, replay.matching, replay.error) = (None, None, None);
+    replay.notes.clear();
+    match ready {
+        Err(e) => replay.error = Some(e),
+        Ok(ready) => {
+            replay.set = Some(ready.set().clone());
+            replay.matching = Some(ready.matching.clone());
+            replay.notes.clone_from(&ready.notes);
+            match BackgroundSolve::start(replay.frames.clone(), ready) {
+                Ok(s) => replay.solve = Some(s),
+                Err(e) => replay.error = Some(format!("could not start solving: {e}")),
+            }
+        }
+    }
     world.insert_resource(replay);
 }
 
 /// Back to the live session (the recording is closed).
 pub fn go_live(world: &mut World) {
+    world.remove_resource::<MeasuredPlates>();
     world.remove_resource::<ReplaySession>();
     world.remove_resource::<SessionTimeline>();
     if let Some(live) = world.remove_resource::<ParkedLive>() {

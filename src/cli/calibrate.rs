@@ -7,7 +7,9 @@ use std::io::Write as _;
 use std::path::PathBuf;
 
 use bip_capture::files;
-use bip_model::{MarkerSet, Model};
+use bip_model::Model;
+
+use crate::pipeline::recording::choose_set;
 use bip_posture::{SolverConfig, Subject, calibrate_frames, marker_noise};
 
 use super::CliResult;
@@ -35,30 +37,6 @@ pub struct CalibrateArgs {
     pub json: bool,
     #[command(flatten)]
     pub read: ReadArgs,
-}
-
-/// The marker set named by `name`, or detected from `labels`; the name used.
-pub fn choose_set(
-    name: Option<&str>,
-    labels: &[String],
-    model: &Model,
-) -> Result<(MarkerSet, String), super::CliError> {
-    match name {
-        Some(n) => match MarkerSet::builtin(n, model) {
-            Some(s) => Ok((s, n.to_string())),
-            None => Ok((MarkerSet::load(n, model)?, n.to_string())),
-        },
-        None => {
-            let d = MarkerSet::detect(labels, model);
-            match d.set {
-                Some(s) => {
-                    let n = s.name().to_string();
-                    Ok((s, n))
-                }
-                None => Err(d.explain().into()),
-            }
-        }
-    }
 }
 
 pub fn run(a: CalibrateArgs) -> CliResult {

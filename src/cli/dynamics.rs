@@ -90,18 +90,14 @@ fn run_inverse(a: InverseArgs) -> CliResult {
     Ok(())
 }
 
-/// The posture series of `path`: a posture CSV read as it is (a file whose header names `q1`, or
-/// an empty one), any other recording solved with `solve`'s defaults. Errors are one line naming
-/// the file (and the row).
+/// The posture series of `path`: a posture file (CSV whose header names `q1`, or an empty one;
+/// our `.mot`) read as it is, any other recording solved with `solve`'s defaults. Errors are
+/// one line naming the file (and the row).
 pub fn load_postures(path: &Path) -> Result<PostureSeries, CliError> {
-    let named = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let bytes = std::fs::read(path).map_err(|e| named(&e))?;
-    if let Ok(text) = std::str::from_utf8(&bytes) {
-        let header = text.lines().find(|l| !l.trim().is_empty());
-        if header.is_none_or(|h| h.split(',').any(|c| c.trim() == "q1")) {
-            return Ok(PostureSeries::parse_csv(text).map_err(|e| named(&e))?);
-        }
+    if let Some(series) = crate::pipeline::postures::read(path, &bip_model::Model::bip2000())? {
+        return Ok(series);
     }
+    let named = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     let (time, q) = super::solve::solve_recording(path)?;
     Ok(PostureSeries::from_rows(time.into_iter().zip(q)).map_err(|e| named(&e))?)
 }

@@ -36,9 +36,10 @@ pub enum SourceKind {
 /// Marker set and solver settings, shared by the window and `run --headless`.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct SolveOptions {
-    /// Marker set: `report13`, `all19` or a marker-set RON file.
-    #[arg(long, default_value = "report13")]
-    pub markers: String,
+    /// Marker set: plug-in-gait, opensim-gait2354, joint-centres, report13, all19 or a
+    /// marker-set RON file. Live: report13 when omitted; a recording: detected from its labels.
+    #[arg(long)]
+    pub markers: Option<String>,
     /// How the body dimensions q22..q25 are obtained.
     #[arg(long, value_enum, default_value_t)]
     pub dims: DimsArg,
@@ -54,11 +55,10 @@ pub struct SolveOptions {
 }
 
 impl SolveOptions {
+    /// The live marker set (report13 when none is named).
     pub fn marker_set(&self, model: &Model) -> Result<MarkerSet, CliError> {
-        match MarkerSet::builtin(&self.markers, model) {
-            Some(set) => Ok(set),
-            None => Ok(MarkerSet::load(&self.markers, model)?),
-        }
+        let name = self.markers.as_deref().unwrap_or("report13");
+        Ok(crate::pipeline::recording::choose_set(Some(name), &[], model)?.0)
     }
 
     pub fn solver_config(&self) -> Result<SolverConfig, CliError> {
@@ -232,10 +232,15 @@ pub struct LiveArgs {
 
 #[derive(clap::Args, Clone, Debug)]
 pub struct ViewArgs {
-    /// A recording (C3D, TRC or CSV) or a saved session (its `.json`).
+    /// A recording (C3D, TRC or CSV), a posture file (`time,q1..q25` CSV as `solve` writes, or
+    /// its `.mot`) or a saved session (its `.json`).
     pub file: PathBuf,
     #[command(flatten)]
     pub solve: SolveOptions,
+    /// Subject file from `bipmirror calibrate` (dimensions and marker offsets; its marker set
+    /// unless --markers names one). Without it, the recording calibrates itself.
+    #[arg(long, value_name = "SUBJECT.ron")]
+    pub subject: Option<PathBuf>,
     #[command(flatten)]
     pub dynamics: DynamicsArgs,
     #[command(flatten)]
@@ -265,24 +270,33 @@ pub fn live(a: LiveArgs) -> CliResult {
 pub fn view(a: ViewArgs) -> CliResult {
     #[cfg(feature = "gui")]
     return window(&a.screenshot, || {
+        use crate::app::session::Opened;
         let model = Model::bip2000();
-        let (recording, set, cfg, dynamics) = if crate::app::save::is_session(&a.file) {
-            crate::app::save::open_session(&a.file, &model)?
-        } else {
-            let recording = bip_capture::files::read(&a.file, &Default::default())?;
-            let set = a.solve.marker_set(&model)?;
-            (
+        let subject = a
+            .subject
+            .as_deref()
+            .map(bip_posture::Subject::load)
+            .transpose()?;
+        let (opened, markers, cfg, dynamics) = if crate::app::save::is_session(&a.file) {
+            let (recording, set, cfg, dynamics) = crate::app::save::open_session(&a.file, &model)?;
+            let opened = Opened::Recording {
+                name: a.file.display().to_string(),
                 recording,
-                set,
+                plates: None,
+            };
+            (opened, Some(set.name().to_string()), cfg, dynamics)
+        } else {
+            (
+                Opened::read(&a.file)?,
+                a.solve.markers.clone(),
                 a.solve.solver_config()?,
                 a.dynamics.settings()?,
             )
         };
         Ok(crate::app::Launch::Replay {
-            name: a.file.display().to_string(),
-            recording,
+            opened,
             model,
-            set,
+            options: crate::app::session::ReplayOptions { markers, subject },
             cfg,
             dynamics,
         })

@@ -17,9 +17,9 @@ use bip_capture::synthetic::{Subject, SubjectConfig};
 use bip_model::{DIMS_START, LimitSet, MarkerSet, Model, NQ, Q, is_angle};
 use bip_posture::angles::difference;
 use bip_posture::clinical::mot_text;
-use bip_posture::{DimensionMode, Posture, Solver, SolverConfig, calibrate_frames};
+use bip_posture::{DimensionMode, Posture, Solver, SolverConfig};
 
-use super::calibrate::choose_set;
+use crate::pipeline::recording::{RecordingPlan, RecordingSolver, choose_set};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::CliResult;
@@ -176,47 +176,32 @@ fn solve_all(
         .as_deref()
         .map(bip_posture::Subject::load)
         .transpose()?;
-    let named = a
+    // The synthetic subject wears the report's tags.
+    let markers = a
         .markers
         .clone()
-        .or_else(|| subject.as_ref().map(|s| s.marker_set.clone()));
-    let probe = match &named {
-        Some(n) => marker_set(n, model)?,
+        .or_else(|| a.synthetic.map(|_| "report13".to_string()));
+    let probe = match markers.as_ref().or(subject.as_ref().map(|s| &s.marker_set)) {
+        Some(n) => choose_set(Some(n), &[], model)?.0,
         None => MarkerSet::report13(model),
     };
     let input = load_input(a, model, &probe)?;
-    let mut set = match &named {
-        None if a.synthetic.is_none() => choose_set(None, &input.labels, model)?.0,
-        _ => probe,
+    let plan = RecordingPlan {
+        markers,
+        subject,
+        cfg: solver_config(a, input.frames.len())?,
     };
-    if let Some(s) = &subject {
-        let (applied, unknown) = s.apply(&set);
-        if !unknown.is_empty() && !a.json {
-            eprintln!(
-                "note: subject markers not in set {}: {}",
-                set.name(),
-                unknown.join(" ")
-            );
+    let mut ready = RecordingSolver::new(model, &plan, &input.labels)?;
+    if !a.json {
+        for note in &ready.notes {
+            eprintln!("note: {note}");
         }
-        set = applied;
     }
-    let cfg = solver_config(a, input.frames.len())?;
-    let mut solver = Solver::try_new(model.clone(), set.clone(), cfg)?;
-    solver.check_labels(&input.labels)?;
-    if let Some(s) = &subject {
-        solver.fix_dims(s.dims);
-    } else if let DimensionMode::Calibrated { window_frames } = cfg.dims {
-        // Offline, the calibration comes first, on a window chosen over the whole recording;
-        // then every frame is solved with it.
-        // Skin markers sit beside the joints: their offsets are calibrated too.
-        let cfg = SolverConfig {
-            calibrate_offsets: cfg.calibrate_offsets
-                || !bip_posture::calibration::user_markers(model, set.points()).is_empty(),
-            ..cfg
-        };
-        let c = calibrate_frames(model, &set, &cfg, &input.frames, window_frames)?;
-        solver.apply_calibration(c);
-    }
+    // Offline, the calibration comes first, on a window chosen over the whole recording;
+    // then every frame is solved with it.
+    ready.calibrate(&input.frames)?;
+    let set = ready.set().clone();
+    let mut solver = ready.into_solver();
 
     let bar = if a.json {
         ProgressBar::hidden()
@@ -282,13 +267,6 @@ pub fn solve_recording(path: &Path) -> Result<(Vec<f64>, Vec<Q>), Box<dyn std::e
         input.frames.iter().map(|f| f.time).collect(),
         postures.iter().map(|p| p.q).collect(),
     ))
-}
-
-fn marker_set(name: &str, model: &Model) -> Result<MarkerSet, Box<dyn std::error::Error>> {
-    match MarkerSet::builtin(name, model) {
-        Some(set) => Ok(set),
-        None => Ok(MarkerSet::load(name, model)?),
-    }
 }
 
 /// The solver settings of the options; the calibration window is at most the recording.

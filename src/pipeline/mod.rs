@@ -5,7 +5,9 @@
 
 pub mod background;
 pub mod histogram;
+pub mod postures;
 pub mod priority;
+pub mod recording;
 pub mod simulation;
 pub mod source;
 pub mod wait;

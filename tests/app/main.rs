@@ -14,7 +14,7 @@ use bip_timeline::playhead::PlayheadCommand;
 use bip_timeline::plugin::{PlayheadMessage, SessionTimeline};
 use bipmirror::app::save::{open_session, save_session};
 use bipmirror::app::session::{
-    AppMode, Displayed, ParkedLive, ReplaySession, enter_replay, go_live,
+    AppMode, Displayed, ParkedLive, ReplaySession, enter_postures, enter_replay, go_live,
 };
 use bipmirror::app::simulated::{DynamicsSettings, GainsPreset, GhostRobot};
 use bipmirror::app::{MirrorCorePlugin, MirrorModel, MirrorRobot};
@@ -277,6 +277,246 @@ fn replay_solves_in_the_background_while_live_is_parked() {
     assert!(h.app.world().get_resource::<ReplaySession>().is_none());
 }
 
+/// Updates until the recording on screen is solved to its last frame.
+fn until_solved(h: &mut Harness, what: &str) {
+    update_until(h, what, |w| {
+        let t = w.resource::<SessionTimeline>();
+        t.store.solved() == t.store.len()
+    });
+}
+
+#[test]
+fn a_real_trial_opens_with_its_detected_marker_set_calibrated_on_itself() {
+    let Some(data) = bip_testkit::shared_data() else {
+        return;
+    };
+    let path = data.join("walking/opensim-gait2354/subject01_walk1.trc");
+    let recording = bip_capture::files::read(&path, &Default::default()).expect("trial read");
+    let n = recording.frames.len();
+    let mut h = harness();
+    // The window's default: dimensions calibrated (here on a window chosen over the trial).
+    h.app.world_mut().resource_mut::<MirrorModel>().cfg = SolverConfig::default();
+    enter_replay(h.app.world_mut(), "subject01_walk1.trc".into(), recording);
+    h.app.update();
+    {
+        let replay = h.app.world().resource::<ReplaySession>();
+        assert_eq!(replay.error, None);
+        let set = replay.set.as_ref().expect("a set was detected");
+        assert_eq!(set.name(), "opensim-gait2354");
+        let m = replay.matching.as_ref().expect("matching said");
+        assert!(
+            m.found.len() >= 30 && m.missing_required.is_empty(),
+            "{m:?}"
+        );
+    }
+    until_solved(&mut h, "the trial solved in the background");
+    h.command(PlayheadCommand::Seek(n / 2));
+    h.app.update();
+    let shown = h.shown();
+    assert!(shown.solved);
+    assert!(shown.q.iter().all(|v| v.is_finite()));
+    // Skin markers beside the joints: a real fit, markers predicted on the detected set.
+    assert!(
+        shown.summary.residual_rms_m < 0.03,
+        "residual RMS {} m",
+        shown.summary.residual_rms_m
+    );
+    let predicted = shown.predicted.iter().filter(|p| p.is_some()).count();
+    assert!(predicted >= 30, "{predicted} markers predicted");
+    // The femur and tibia of a person (OpenSim's scaled subject01: 0.454 / 0.425 m).
+    let dims = &shown.q[bip_model::DIMS_START..];
+    assert!(
+        (0.38..0.50).contains(&dims[1]) && (0.36..0.48).contains(&dims[2]),
+        "{dims:?}"
+    );
+}
+
+#[test]
+fn force_plates_open_with_the_recording_in_model_axes_under_the_feet() {
+    let Some(data) = bip_testkit::shared_data() else {
+        return;
+    };
+    let path = data.join("walking/opensim-core-c3d/walking2.c3d");
+    let opened = bipmirror::app::session::Opened::read(&path).expect("walking2 read");
+    let mut h = harness();
+    opened.enter(h.app.world_mut());
+    h.app.update();
+    let plates = &h
+        .app
+        .world()
+        .get_resource::<bipmirror::app::forces::MeasuredPlates>()
+        .expect("the trial's plates are kept");
+    // walking2's subject: a plate's peak of 951 N (ezc3d), about 1.2 body weights.
+    let weight = plates.weight_n.expect("a weight from the plates");
+    assert!(
+        (550.0..900.0).contains(&weight),
+        "subject weight {weight} N"
+    );
+    let plates = &plates.plates;
+    assert!(plates.plates.len() >= 2);
+    let replay = h.app.world().resource::<ReplaySession>();
+    let mut checked = 0;
+    for (i, f) in replay.frames.iter().enumerate().step_by(10) {
+        for k in 0..plates.plates.len() {
+            let Some(s) = plates.at_frame(k, i) else {
+                continue;
+            };
+            let Some(cop) = s.cop.filter(|_| s.force.y > 300.0) else {
+                continue;
+            };
+            // Model axes: the load points up, its centre of pressure on the floor under a
+            // low marker of the stance foot.
+            assert!(cop.y.abs() < 0.05, "frame {i}: CoP height {}", cop.y);
+            let nearest = f
+                .markers
+                .iter()
+                .flatten()
+                .filter(|m| m.y < 0.15)
+                .map(|m| ((m.x - cop.x).powi(2) + (m.z - cop.z).powi(2)).sqrt())
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                nearest < 0.25,
+                "frame {i}, plate {k}: nearest foot marker {nearest} m"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 10, "only {checked} loaded frames checked");
+}
+
+#[test]
+fn a_recording_no_set_fits_shows_its_markers_and_says_what_comes_closest() {
+    let mut h = harness();
+    let mut other = Subject::new(Model::bip2000(), SubjectConfig::default()).expect("subject");
+    let renamed: std::sync::Arc<[String]> = other
+        .labels()
+        .iter()
+        .map(|l| format!("M{l}"))
+        .collect::<Vec<_>>()
+        .into();
+    let frames: Vec<_> = (0..30)
+        .map(|i| {
+            let mut f = other.frame(i);
+            f.labels = renamed.clone();
+            f
+        })
+        .collect();
+    let recording = Recording::new(renamed, other.rate_hz(), frames, Format::C3d);
+    enter_replay(h.app.world_mut(), "unknown.c3d".into(), recording);
+    h.app.update();
+    h.app.update();
+    let replay = h.app.world().resource::<ReplaySession>();
+    let error = replay.error.as_deref().expect("no set fits");
+    assert!(error.contains("closest"), "{error}");
+    assert!(replay.solve.is_none() && replay.set.is_none());
+    let shown = h.shown();
+    assert_eq!(shown.index, Some(0));
+    assert!(!shown.solved);
+    let seen = shown.observed.iter().filter(|p| p.is_some()).count();
+    assert!(seen >= 10, "only {seen} markers shown");
+}
+
+#[test]
+fn gait_events_are_marks_the_keys_jump_to_and_the_saved_session_keeps() {
+    let mut h = harness();
+    let mut other = Subject::new(Model::bip2000(), SubjectConfig::default()).expect("subject");
+    let frames: Vec<_> = (0..120).map(|i| other.frame(i)).collect();
+    let dt = 1.0 / other.rate_hz();
+    let mut recording = Recording::new(other.labels(), other.rate_hz(), frames, Format::C3d);
+    let event = |label: &str, context: &str, frame: usize| bip_capture::files::Event {
+        label: label.into(),
+        context: context.into(),
+        description: String::new(),
+        time_s: frame as f64 * dt,
+    };
+    recording.events = vec![
+        event("Foot Off", "Right", 90),
+        event("Foot Strike", "Left", 30),
+    ];
+    enter_replay(h.app.world_mut(), "events.c3d".into(), recording);
+    h.app.update();
+    until_solved(&mut h, "the recording solved");
+    h.command(PlayheadCommand::Seek(5));
+    h.app.update();
+    h.command(PlayheadCommand::NextMark);
+    h.app.update();
+    assert_eq!(h.shown().index, Some(30));
+    h.command(PlayheadCommand::NextMark);
+    h.app.update();
+    assert_eq!(h.shown().index, Some(90));
+    h.command(PlayheadCommand::PreviousMark);
+    h.app.update();
+    assert_eq!(h.shown().index, Some(30));
+
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let base = dir.path().join("events");
+    save_session(h.app.world_mut(), &base).expect("session saved");
+    let back = bip_capture::files::read(&base.with_extension("c3d"), &Default::default())
+        .expect("saved c3d read");
+    let mut names: Vec<(String, String, i64)> = back
+        .events
+        .iter()
+        .map(|e| {
+            (
+                e.context.clone(),
+                e.label.clone(),
+                (e.time_s / dt).round() as i64,
+            )
+        })
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            ("Left".to_string(), "Foot Strike".to_string(), 30),
+            ("Right".to_string(), "Foot Off".to_string(), 90)
+        ]
+    );
+}
+
+#[test]
+fn a_posture_file_replays_without_markers_and_its_mot_reads_back() {
+    let mut h = harness();
+    let other = Subject::new(Model::bip2000(), SubjectConfig::default()).expect("subject");
+    let rows: Vec<(f64, bip_model::Q)> = (0..50)
+        .map(|i| (i as f64 / other.rate_hz(), other.truth(i)))
+        .collect();
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let path = dir.path().join("walk.mot");
+    let model = Model::bip2000();
+    std::fs::write(
+        &path,
+        bip_posture::clinical::mot_text(&model, "walk", &rows),
+    )
+    .expect("write");
+    let series = bipmirror::pipeline::postures::read(&path, &model)
+        .expect("read")
+        .expect("a posture file");
+    enter_postures(h.app.world_mut(), "walk.mot".into(), &series);
+    h.app.update();
+    h.command(PlayheadCommand::Seek(33));
+    h.app.update();
+    let shown = h.shown();
+    assert_eq!(shown.index, Some(33));
+    assert!(shown.solved && shown.observed.is_empty());
+    for (a, b) in shown.q.iter().zip(&rows[33].1) {
+        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+    }
+    // A marker CSV is not a posture file; a broken posture file is an error naming its row.
+    let markers = dir.path().join("markers.csv");
+    std::fs::write(&markers, "time,T01_x,T01_y,T01_z\n0,1,2,3\n").expect("write");
+    assert!(
+        bipmirror::pipeline::postures::read(&markers, &model)
+            .expect("read")
+            .is_none()
+    );
+    let text = std::fs::read_to_string(&path).expect("read back");
+    let broken = text.replacen("\n0.001667", "\nnot-a-time", 1);
+    std::fs::write(&path, broken).expect("write");
+    let err = bipmirror::pipeline::postures::read(&path, &model).expect_err("broken row");
+    assert!(err.contains("walk.mot") && err.contains("row"), "{err}");
+}
+
 #[test]
 fn a_saved_session_opens_again_with_its_frames_and_settings() {
     let mut h = harness();
@@ -441,14 +681,10 @@ fn the_simulated_robot_follows_the_live_stream_and_scrubs_with_it() {
     h.app.update();
     h.app.update();
     assert!(simulated_at_playhead(h.app.world()).is_none());
-    assert!(
-        h.app
-            .world()
-            .resource::<Simulator>()
-            .worker
-            .track()
-            .is_empty()
-    );
+    // The thread forgets the run when it takes the command.
+    update_until(&mut h, "the simulation to forget its run", |w| {
+        w.resource::<Simulator>().worker.track().is_empty()
+    });
     h.app.world_mut().resource_mut::<DynamicsSettings>().enabled = true;
     update_until(&mut h, "the simulation to be back at the playhead", |w| {
         simulated_at_playhead(w).is_some_and(|s| s.time >= back.time)

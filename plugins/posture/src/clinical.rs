@@ -8,7 +8,8 @@
 //! the ankle a two-axis cardan without subtalar joint.
 //!
 //! The `.mot` file (OpenSim's motion format) holds q1..q25 (degrees for angles, metres for
-//! lengths) followed by the clinical angles (degrees); `solve` and the app both write it here.
+//! lengths) followed by the clinical angles (degrees); `solve` and the app both write it here,
+//! and [`parse_mot`] reads it back (the window opens it as a replay without markers).
 
 use std::fmt::Write as _;
 
@@ -91,10 +92,119 @@ pub fn mot_text(model: &Model, name: &str, rows: &[(f64, Q)]) -> String {
     s
 }
 
+/// Why a `.mot` text is not a BIP motion.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MotError {
+    #[error("no `endheader` line: not a .mot file")]
+    NoHeader,
+    #[error("no column {0} (a .mot of BIP's coordinates names q1..q25 as `bipmirror solve` does)")]
+    MissingColumn(String),
+    #[error("row {row}: {found} fields where the header has {expected}")]
+    FieldCount {
+        row: usize,
+        expected: usize,
+        found: usize,
+    },
+    #[error("row {row}, column {column}: `{text}` is not a finite number")]
+    BadNumber {
+        row: usize,
+        column: String,
+        text: String,
+    },
+}
+
+/// The `(time [s], q)` rows of a `.mot` text with BIP's coordinate names (what [`mot_text`]
+/// writes; the clinical and any other columns are ignored). Angles are read in degrees unless
+/// the header says `inDegrees=no`. Rows are numbered from 1 at the first line of the file.
+pub fn parse_mot(model: &Model, text: &str) -> Result<Vec<(f64, Q)>, MotError> {
+    let mut lines = text.lines().enumerate();
+    let mut degrees = true;
+    for (_, l) in lines.by_ref() {
+        let l = l.trim();
+        if let Some(v) = l.strip_prefix("inDegrees=") {
+            degrees = !v.trim().eq_ignore_ascii_case("no");
+        }
+        if l == "endheader" {
+            break;
+        }
+    }
+    let (_, header) = lines
+        .by_ref()
+        .find(|(_, l)| !l.trim().is_empty())
+        .ok_or(MotError::NoHeader)?;
+    let names: Vec<&str> = header.split('\t').map(str::trim).collect();
+    let find = |name: &str| {
+        names
+            .iter()
+            .position(|n| *n == name)
+            .ok_or_else(|| MotError::MissingColumn(name.to_string()))
+    };
+    let time_col = find("time")?;
+    let mut cols = [0usize; NQ];
+    for (i, c) in cols.iter_mut().enumerate() {
+        *c = find(model.q_name(i))?;
+    }
+    let mut rows = Vec::new();
+    for (k, line) in lines.filter(|(_, l)| !l.trim().is_empty()) {
+        let row = k + 1;
+        let fields: Vec<&str> = line.split('\t').map(str::trim).collect();
+        if fields.len() != names.len() {
+            return Err(MotError::FieldCount {
+                row,
+                expected: names.len(),
+                found: fields.len(),
+            });
+        }
+        let number = |c: usize| {
+            fields[c]
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| MotError::BadNumber {
+                    row,
+                    column: names[c].to_string(),
+                    text: fields[c].to_string(),
+                })
+        };
+        let mut q = [0.0; NQ];
+        for (i, (v, &c)) in q.iter_mut().zip(&cols).enumerate() {
+            let x = number(c)?;
+            *v = if degrees && is_angle(i) {
+                x.to_radians()
+            } else {
+                x
+            };
+        }
+        rows.push((number(time_col)?, q));
+    }
+    Ok(rows)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use bip_model::standing;
+
+    #[test]
+    fn a_written_mot_reads_back_to_the_same_postures() {
+        let model = Model::bip2000();
+        let mut q = standing();
+        q[2] = 0.7;
+        q[16] = 0.93;
+        let rows = [(0.0, standing()), (0.01, q)];
+        let back = parse_mot(&model, &mot_text(&model, "trial", &rows)).unwrap();
+        assert_eq!(back.len(), 2);
+        for ((t, q), (bt, bq)) in rows.iter().zip(&back) {
+            assert_eq!(t, bt);
+            for (a, b) in q.iter().zip(bq) {
+                assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+            }
+        }
+        let text = mot_text(&model, "trial", &rows).replace("\t0.93000000", "\tnan");
+        let err = parse_mot(&model, &text).unwrap_err();
+        assert!(matches!(err, MotError::BadNumber { .. }), "{err}");
+        assert_eq!(parse_mot(&model, "time\tq1\n"), Err(MotError::NoHeader));
+    }
 
     /// Each clinical angle has the sign of the motion it names (bip2000-model.md §1.2).
     #[test]

@@ -27,4 +27,4 @@ mod timeline;
 #[cfg(feature = "bevy")]
 pub mod ui;
 
-pub use timeline::Timeline;
+pub use timeline::{Mark, Timeline};

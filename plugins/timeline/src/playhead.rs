@@ -60,6 +60,10 @@ pub enum PlayheadCommand {
     /// Selected range of frames (inclusive), or none.
     SetSelection(Option<(usize, usize)>),
     SetLoopMode(LoopMode),
+    /// Show the next mark (gait event) after the frame on screen, and pause.
+    NextMark,
+    /// Show the mark before the frame on screen, and pause.
+    PreviousMark,
 }
 
 pub const MIN_SPEED: f64 = 0.25;
@@ -159,6 +163,8 @@ impl Playhead {
                 }
             }
             PlayheadCommand::SetLoopMode(mode) => self.loop_mode = mode,
+            // Marks belong to the [`crate::Timeline`], which turns these into seeks.
+            PlayheadCommand::NextMark | PlayheadCommand::PreviousMark => {}
         }
     }
 

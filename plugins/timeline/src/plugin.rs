@@ -29,7 +29,8 @@ pub enum TimelineSystems {
     Playhead,
 }
 
-/// Adds the playhead messages and systems (keys: space, ←/→ step, Home/End, ↑/↓ speed, L live).
+/// Adds the playhead messages and systems (keys: space, ←/→ step, Home/End, ↑/↓ speed, L live,
+/// PageUp/PageDown the previous and next mark).
 #[derive(Default)]
 pub struct TimelinePlugin;
 
@@ -79,6 +80,8 @@ fn read_timeline_keys(
         (KeyCode::ArrowUp, PlayheadCommand::Faster),
         (KeyCode::ArrowDown, PlayheadCommand::Slower),
         (KeyCode::KeyL, PlayheadCommand::Follow),
+        (KeyCode::PageDown, PlayheadCommand::NextMark),
+        (KeyCode::PageUp, PlayheadCommand::PreviousMark),
     ];
     for (key, command) in bindings {
         if keys.just_pressed(key) {

@@ -17,8 +17,14 @@ const SPEEDS: [(f64, &str); 5] = [
     (4.0, "4×"),
 ];
 
-/// The transport bar and scrub slider.
-pub fn transport_bar(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<PlayheadCommand>) {
+/// The transport bar and scrub slider, with the marks under it; `solving` says whether the
+/// postures not yet there are being computed (else they never will be: nothing is said).
+pub fn transport_bar(
+    ui: &mut egui::Ui,
+    timeline: &Timeline,
+    solving: bool,
+    out: &mut Vec<PlayheadCommand>,
+) {
     let span = timeline.span();
     let current = timeline.current();
     let playhead = &timeline.playhead;
@@ -95,7 +101,7 @@ pub fn transport_bar(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<Playh
             _ => ui.monospace("no frame yet"),
         };
         let behind = span.len - timeline.store.solved();
-        if behind > 0 {
+        if behind > 0 && solving {
             ui.label(
                 egui::RichText::new(format!("solving: {behind} to go"))
                     .color(egui::Color32::YELLOW),
@@ -115,6 +121,59 @@ pub fn transport_bar(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<Playh
             }
         });
     }
+    marks_band(ui, timeline, out);
+}
+
+/// Colour of a mark by its context (left/right as gait plots draw them).
+fn mark_colour(context: &str) -> egui::Color32 {
+    match context.to_ascii_lowercase().as_str() {
+        "left" => egui::Color32::from_rgb(230, 80, 80),
+        "right" => egui::Color32::from_rgb(80, 160, 255),
+        _ => egui::Color32::from_gray(200),
+    }
+}
+
+/// The marks (gait events) as ticks under the scrub slider: hover names one, a click seeks to
+/// it. Nothing is drawn when the timeline has no marks.
+fn marks_band(ui: &mut egui::Ui, timeline: &Timeline, out: &mut Vec<PlayheadCommand>) {
+    let last = timeline.span().len.saturating_sub(1);
+    if timeline.marks().is_empty() || last == 0 {
+        return;
+    }
+    let width = (ui.available_width() - 20.0).max(100.0);
+    let (rect, response) = ui.allocate_exact_size(egui::vec2(width, 10.0), egui::Sense::click());
+    let x_of = |i: usize| rect.left() + rect.width() * i as f32 / last as f32;
+    let painter = ui.painter();
+    painter.rect_filled(rect, 1.0, egui::Color32::from_gray(35));
+    let mut nearest: Option<(f32, usize, String)> = None;
+    let pointer = response.hover_pos();
+    for (i, m) in timeline.mark_frames() {
+        let x = x_of(i);
+        let strike = m.label.to_ascii_lowercase().contains("strike");
+        let (top, bottom) = if strike {
+            (rect.top(), rect.bottom())
+        } else {
+            (rect.center().y, rect.bottom())
+        };
+        painter.line_segment(
+            [egui::pos2(x, top), egui::pos2(x, bottom)],
+            egui::Stroke::new(2.0, mark_colour(&m.context)),
+        );
+        if let Some(p) = pointer {
+            let d = (p.x - x).abs();
+            if nearest.as_ref().is_none_or(|n| d < n.0) {
+                nearest = Some((d, i, format!("{} at {:.3} s", m.name(), m.time)));
+            }
+        }
+    }
+    let Some((_, i, text)) = nearest else {
+        response.on_hover_text("gait events: PageUp / PageDown jump between them");
+        return;
+    };
+    if response.clicked() {
+        out.push(PlayheadCommand::Seek(i));
+    }
+    response.on_hover_text(format!("{text} (click to go there; PageUp / PageDown)"));
 }
 
 /// A thin band under the scrub slider, filled from the first frame up to `until` [s] (how far a
@@ -369,6 +428,16 @@ impl PlotView {
         out: &mut Vec<PlayheadCommand>,
     ) {
         let ((t0, t1), t_now) = (self.window, self.t_now);
+        let marks: Vec<VLine> = timeline
+            .marks()
+            .iter()
+            .filter(|m| (t0..=t1).contains(&m.time))
+            .map(|m| {
+                VLine::new(m.name(), m.time)
+                    .color(mark_colour(&m.context).gamma_multiply(0.6))
+                    .width(1.0)
+            })
+            .collect();
         let plot = Plot::new(id)
             .height(self.height)
             .show_axes([time_axis, true])
@@ -388,6 +457,9 @@ impl PlotView {
             }
             for h in hlines {
                 plot_ui.hline(h);
+            }
+            for m in marks {
+                plot_ui.vline(m);
             }
             plot_ui.vline(VLine::new("playhead", t_now).color(egui::Color32::RED));
             plot_ui.pointer_coordinate()
@@ -424,7 +496,7 @@ mod tests {
             };
             let _ = ctx.run_ui(input, |ui| {
                 let mut out = Vec::new();
-                transport_bar(ui, timeline, &mut out);
+                transport_bar(ui, timeline, true, &mut out);
                 coverage_band(ui, timeline, Some(5.0), egui::Color32::GREEN, "simulated");
                 let extra = |chosen: &[usize], (t0, t1): (f64, f64)| {
                     assert_eq!(chosen, [2, 3, 6]);
@@ -455,6 +527,15 @@ mod tests {
                 .push_posture(&[time.sin(); 7], SolveSummary::default())
                 .unwrap();
         }
+        t.set_marks(
+            [(2.0, "Left"), (14.9, "Right")]
+                .map(|(time, context)| crate::Mark {
+                    time,
+                    label: "Foot Strike".into(),
+                    context: context.into(),
+                })
+                .to_vec(),
+        );
         t.apply(PlayheadCommand::Seek(1500));
         for width in [700.0, 1000.0] {
             let right = lay_out(width, &t);

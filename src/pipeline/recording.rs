@@ -1,0 +1,129 @@
+//! A solver made ready for a whole recording, as `solve` and the window's replay both need it:
+//! the marker set (named, the subject file's, or detected from the labels), the subject's
+//! offsets and dimensions, or else a calibration of the dimensions (and of the skin markers'
+//! offsets) on a window chosen over the recording. Choosing the set is quick and says at once
+//! why a recording does not fit; the calibration solves the recording once and runs where the
+//! caller wants it (the window does it on its background thread).
+
+use bip_capture::MarkerFrame;
+use bip_model::{MarkerSet, Model, SetMatch};
+use bip_posture::calibration::user_markers;
+use bip_posture::{DimensionMode, Solver, SolverConfig, SolverError, Subject, calibrate_frames};
+use std::sync::Arc;
+
+/// How a recording is to be solved.
+#[derive(Clone, Debug, Default)]
+pub struct RecordingPlan {
+    /// A built-in set name or a set file; `None`: the subject's set, else detected.
+    pub markers: Option<String>,
+    /// Dimensions and marker offsets from `bipmirror calibrate`.
+    pub subject: Option<Subject>,
+    pub cfg: SolverConfig,
+}
+
+/// The marker set named by `name`, or detected from `labels`; the name used. A recording that
+/// fits no built-in set gets the message saying which come closest and what they lack.
+pub fn choose_set(
+    name: Option<&str>,
+    labels: &[String],
+    model: &Model,
+) -> Result<(MarkerSet, String), String> {
+    match name {
+        Some(n) => match MarkerSet::builtin(n, model) {
+            Some(s) => Ok((s, n.to_string())),
+            None => MarkerSet::load(n, model)
+                .map(|s| (s, n.to_string()))
+                .map_err(|e| e.to_string()),
+        },
+        None => {
+            let d = MarkerSet::detect(labels, model);
+            match d.set {
+                Some(s) => {
+                    let n = s.name().to_string();
+                    Ok((s, n))
+                }
+                None => Err(d.explain()),
+            }
+        }
+    }
+}
+
+/// A solver for one recording, before and after its calibration.
+pub struct RecordingSolver {
+    solver: Solver,
+    model: Arc<Model>,
+    set: MarkerSet,
+    cfg: SolverConfig,
+    subject_dims: Option<[f64; 4]>,
+    /// Which markers of the set the recording has, lacks, and which labels it does not use.
+    pub matching: SetMatch,
+    /// Things the user should know (subject markers the set lacks, …), one line each.
+    pub notes: Vec<String>,
+}
+
+impl RecordingSolver {
+    /// The set for `labels` by `plan`, with the subject's offsets applied, and a solver that
+    /// accepts those labels.
+    pub fn new(
+        model: &Arc<Model>,
+        plan: &RecordingPlan,
+        labels: &[String],
+    ) -> Result<Self, String> {
+        let named = plan
+            .markers
+            .clone()
+            .or_else(|| plan.subject.as_ref().map(|s| s.marker_set.clone()));
+        let (mut set, _) = choose_set(named.as_deref(), labels, model)?;
+        let mut notes = Vec::new();
+        if let Some(s) = &plan.subject {
+            let (applied, unknown) = s.apply(&set);
+            if !unknown.is_empty() {
+                notes.push(format!(
+                    "subject markers not in set {}: {}",
+                    set.name(),
+                    unknown.join(" ")
+                ));
+            }
+            set = applied;
+        }
+        let solver =
+            Solver::try_new(model.clone(), set.clone(), plan.cfg).map_err(|e| e.to_string())?;
+        solver.check_labels(labels).map_err(|e| e.to_string())?;
+        Ok(Self {
+            solver,
+            model: model.clone(),
+            matching: set.matching(labels),
+            set,
+            cfg: plan.cfg,
+            subject_dims: plan.subject.as_ref().map(|s| s.dims),
+            notes,
+        })
+    }
+
+    pub fn set(&self) -> &MarkerSet {
+        &self.set
+    }
+
+    /// What comes before solving `frames`: the subject's dimensions fixed, or (dimensions
+    /// calibrated) a calibration on a window chosen over them, skin markers' offsets included.
+    /// With free dimensions, nothing.
+    pub fn calibrate(&mut self, frames: &[MarkerFrame]) -> Result<(), SolverError> {
+        if let Some(dims) = self.subject_dims {
+            self.solver.fix_dims(dims);
+        } else if let DimensionMode::Calibrated { window_frames } = self.cfg.dims {
+            let cfg = SolverConfig {
+                calibrate_offsets: self.cfg.calibrate_offsets
+                    || !user_markers(&self.model, self.set.points()).is_empty(),
+                ..self.cfg
+            };
+            let c = calibrate_frames(&self.model, &self.set, &cfg, frames, window_frames)?;
+            self.solver.apply_calibration(c);
+        }
+        Ok(())
+    }
+
+    /// The solver, calibrated when [`Self::calibrate`] was called.
+    pub fn into_solver(self) -> Solver {
+        self.solver
+    }
+}
