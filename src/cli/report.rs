@@ -1,10 +1,10 @@
 //! The markdown + PNG reports of `simulate --report` and `dynamics inverse --report`: time-series
-//! charts (bip_posture's study charts) under a page that opens with the run's JSON figures.
+//! charts (bip_study's charts) under a page that opens with the run's JSON figures.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
-use bip_posture::study::output::{Chart, Series, Style};
+use bip_study::output::{Chart, Series, Style};
 
 use super::CliError;
 

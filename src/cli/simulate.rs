@@ -14,7 +14,7 @@ use bip_dynamics::sim::{
     Assist, EventKind, Reference, RunMetrics, RunSummary, SimConfig, SimState, Simulation,
 };
 use bip_model::{Model, NQ};
-use bip_posture::study::output::{Chart, Series, Style};
+use bip_study::output::{Chart, Series, Style};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{CliResult, report};

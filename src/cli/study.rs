@@ -1,9 +1,9 @@
 //! `bipmirror study tags|doublets|triplets|convergence|noise`: the numerical study of the 2002
-//! report on the synthetic walking subject (see `bip_posture::study`). Writes CSV, PNG and
+//! report on the synthetic walking subject (see `bip_study`). Writes CSV, PNG and
 //! markdown tables into `--out`; `--json` prints the summary statistics.
 
 use super::CliResult;
-use bip_posture::study::{self, StudyOptions};
+use bip_study::StudyOptions;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -53,11 +53,13 @@ pub fn run(a: StudyArgs) -> CliResult {
         progress: true,
     };
     let json = match a.which {
-        Which::Tags => serde_json::to_string_pretty(&study::tags::run(&options)?)?,
-        Which::Doublets => serde_json::to_string_pretty(&study::doublets::run(&options)?)?,
-        Which::Triplets => serde_json::to_string_pretty(&study::triplets::run(&options)?)?,
-        Which::Convergence => serde_json::to_string_pretty(&study::convergence::run(&options)?)?,
-        Which::Noise => serde_json::to_string_pretty(&study::noise::run(&options)?)?,
+        Which::Tags => serde_json::to_string_pretty(&bip_study::tags::run(&options)?)?,
+        Which::Doublets => serde_json::to_string_pretty(&bip_study::doublets::run(&options)?)?,
+        Which::Triplets => serde_json::to_string_pretty(&bip_study::triplets::run(&options)?)?,
+        Which::Convergence => {
+            serde_json::to_string_pretty(&bip_study::convergence::run(&options)?)?
+        }
+        Which::Noise => serde_json::to_string_pretty(&bip_study::noise::run(&options)?)?,
     };
     if a.json {
         println!("{json}");

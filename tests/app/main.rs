@@ -4,9 +4,8 @@
 use bevy::prelude::*;
 use bevy::transform::TransformPlugin;
 use bip_capture::files::{Format, Recording};
-use bip_capture::plugin::FrameArrived;
 use bip_capture::synthetic::{Subject, SubjectConfig};
-use bip_model::plugin::{Robot, RobotFrame};
+use bip_model::plugin::{FrameArrived, Robot, RobotFrame};
 use bip_model::{MarkerSet, Model};
 use bip_posture::plugin::PostureSolver;
 use bip_posture::{DimensionMode, Solver, SolverConfig};

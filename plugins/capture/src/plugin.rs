@@ -5,11 +5,10 @@
 
 use crate::MarkerFrame;
 use bevy::prelude::*;
+/// The message and system set of the marker stream, declared in `bip_model` (below capture and
+/// posture) and re-exported here.
+pub use bip_model::plugin::{CaptureSystems, FrameArrived};
 use crossbeam_channel::{Receiver, TryRecvError};
-
-/// A frame that reached the app this update, in arrival order.
-#[derive(Message, Clone, Debug)]
-pub struct FrameArrived(pub MarkerFrame);
 
 /// The channel frames arrive on, with the name of their source.
 #[derive(Resource)]
@@ -42,10 +41,6 @@ pub struct SourceStatus {
     /// Replies rejected (bad CRC or framing).
     pub corrupt: u64,
 }
-
-/// Systems that move frames into the ECS (in `PreUpdate`).
-#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct CaptureSystems;
 
 /// Drains [`MarkerFeed`] into [`FrameArrived`] messages.
 #[derive(Default)]

@@ -5,7 +5,8 @@
 //! two limit sets. The engine is generic: world pose of every frame, positions of any body
 //! points, their analytic Jacobian with respect to all 25 entries of q (21 DOF + 4 body
 //! dimensions), the centre of mass. [`Model`] is immutable and shared; [`Data`] is the
-//! per-user workspace, so the per-frame path allocates nothing.
+//! per-user workspace, so the per-frame path allocates nothing. Marker sets ([`MarkerSet`]) and
+//! the captured [`MarkerFrame`] live here too, below both capture and posture.
 //!
 //! q layout (0-based index i holds q_{i+1} of the report): q1..q15 joints, q16..q18 pelvis
 //! translation, q19..q21 pelvis roll/yaw/pitch, q22..q25 hip half-width, femur, tibia, ankle
@@ -35,6 +36,7 @@ pub mod body_point;
 pub mod feet;
 pub mod kinematics;
 pub mod limits;
+pub mod marker_frame;
 pub mod markerset;
 pub mod mjcf;
 pub mod model;
@@ -48,6 +50,7 @@ pub use affine::Affine;
 pub use body_point::BodyPoint;
 pub use kinematics::Data;
 pub use limits::{Bounds, LimitSet};
+pub use marker_frame::{FrameFlags, MarkerFrame};
 pub use markerset::{
     BUILTIN_NAMES, Detection, MarkerEntry, MarkerSet, MarkerSetError, SetMatch, normalize_label,
 };

@@ -3,11 +3,24 @@
 //! shapes (cylinders between joints, boxes around groups of tags, spheres at joints) are children
 //! of the solids, placed from the current posture and body dimensions; the renderer attaches
 //! meshes to them (this plugin needs no renderer, so it runs under `MinimalPlugins`).
+//!
+//! The marker stream's message ([`FrameArrived`]) and the set of systems that write it
+//! ([`CaptureSystems`]) are declared here too, below capture (which writes them) and posture
+//! (which reads them), so neither plugin depends on the other.
 
-use crate::{Data, Model, Q, standing};
+use crate::{Data, MarkerFrame, Model, Q, standing};
 use bevy::prelude::*;
 use nalgebra::{Isometry3, Point3};
 use std::sync::Arc;
+
+/// A frame that reached the app this update, in arrival order (written by the capture plugin,
+/// which registers it).
+#[derive(Message, Clone, Debug)]
+pub struct FrameArrived(pub MarkerFrame);
+
+/// Systems that move frames into the ECS as [`FrameArrived`] (in `PreUpdate`).
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct CaptureSystems;
 
 /// Systems that pose robots (in `PostUpdate`, before transform propagation).
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]

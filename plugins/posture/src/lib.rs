@@ -13,7 +13,7 @@
 //! over a window of frames. After a warm-up the per-frame path allocates nothing.
 //!
 //! ```
-//! use bip_capture::MarkerFrame;
+//! use bip_model::MarkerFrame;
 //! use bip_model::{MarkerSet, Model, standing};
 //! use bip_posture::{Solver, SolverConfig, DimensionMode};
 //!
@@ -50,7 +50,6 @@ pub mod prediction;
 pub mod qp;
 pub mod report;
 pub mod solver;
-pub mod study;
 pub mod subject;
 
 pub use calibration::{Calibration, CalibrationDone, CalibrationJob};

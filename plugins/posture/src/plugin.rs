@@ -7,8 +7,8 @@
 
 use crate::{Posture, Solver};
 use bevy::prelude::*;
-use bip_capture::MarkerFrame;
-use bip_capture::plugin::{CaptureSystems, FrameArrived};
+use bip_model::MarkerFrame;
+use bip_model::plugin::{CaptureSystems, FrameArrived};
 use crossbeam_channel::Receiver;
 
 /// A frame and its posture.

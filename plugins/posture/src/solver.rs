@@ -45,7 +45,7 @@ use std::time::Instant;
 
 use nalgebra::{Point3, SMatrix, SVector};
 
-use bip_capture::MarkerFrame;
+use bip_model::MarkerFrame;
 use bip_model::{
     BodyPoint, Bounds, DIMS_START, Data, Joint, MarkerSet, Model, NOMINAL_DIMS, NQ, Q, standing,
     with_dims,

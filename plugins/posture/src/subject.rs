@@ -15,7 +15,7 @@ use std::sync::Arc;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use bip_capture::MarkerFrame;
+use bip_model::MarkerFrame;
 use bip_model::{MarkerSet, Model, NQ};
 
 use crate::calibration::{

@@ -2,5 +2,4 @@
 mod alloc;
 mod qp;
 mod solver;
-mod study;
 mod trials;

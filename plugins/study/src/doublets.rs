@@ -7,8 +7,8 @@ use super::metrics::QError;
 use super::output::{Chart, Series, Style, Table, f};
 use super::reconstruct::{calibration_frames, tracking_solver};
 use super::{StudyError, StudyOptions, TAGS, doublet_indices, progress_bar};
-use crate::Solver;
 use bip_capture::synthetic::Subject;
+use bip_posture::Solver;
 use serde::Serialize;
 
 /// The doublets of the report's Fig. 3.2 whose Hessian rank was below 25, as

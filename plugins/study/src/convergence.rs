@@ -130,7 +130,7 @@ pub fn run(options: &StudyOptions) -> Result<ConvergenceSummary, StudyError> {
         warm_residual_max_m: 0.0,
         warm_angle_max_deg: 0.0,
     };
-    let mut cold = static_solver(&model, crate::SolverConfig::default().max_iterations);
+    let mut cold = static_solver(&model, bip_posture::SolverConfig::default().max_iterations);
     for (i, q) in postures.iter().enumerate() {
         let r = solve_cold(&mut cold, &frame_of(&mut sub, q, &[], i as u64)).report;
         summary.cold_iterations_mean += r.iterations as f64 / n;

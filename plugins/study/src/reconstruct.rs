@@ -2,9 +2,9 @@
 //! solved from the same initial q, body dimensions free) and tracking a walk (warm start,
 //! dimensions calibrated, the solver's defaults).
 
-use crate::{DimensionMode, Posture, Solver, SolverConfig};
-use bip_capture::MarkerFrame;
+use bip_model::MarkerFrame;
 use bip_model::{MarkerSet, Model};
+use bip_posture::{DimensionMode, Posture, Solver, SolverConfig};
 use std::sync::Arc;
 
 /// A solver for static reconstructions stopping after at most `max_iterations` iterations.

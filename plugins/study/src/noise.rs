@@ -48,7 +48,7 @@ pub fn run(options: &StudyOptions) -> Result<NoiseSummary, StudyError> {
         };
         let mut sub = super::postures::subject(&model, options, config)?;
         let dims = sub.config().dims;
-        let mut fixed = static_solver(&model, crate::SolverConfig::default().max_iterations);
+        let mut fixed = static_solver(&model, bip_posture::SolverConfig::default().max_iterations);
         let mut tracker = tracking_solver(&model);
         let (mut static_errors, mut tracking_errors) = (Vec::new(), Vec::new());
         for i in 0..window + options.frames as u64 {

@@ -3,8 +3,8 @@
 //! variant (what a planar robot gait looks like), and marker frames built from them.
 
 use super::{StudyError, StudyOptions};
-use bip_capture::MarkerFrame;
 use bip_capture::synthetic::{Subject, SubjectConfig};
+use bip_model::MarkerFrame;
 use bip_model::{Model, Q};
 use nalgebra::Point3;
 use std::sync::Arc;

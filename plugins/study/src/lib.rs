@@ -1,5 +1,8 @@
-//! The numerical study of the 2002 report (Part II ch. 3), reproduced on the synthetic walking
-//! subject with our solver.
+//! # bip_study: the numerical study of the 2002 report
+//!
+//! Part II ch. 3 of the report, reproduced on the synthetic walking subject (`bip_capture`)
+//! with the real-time solver (`bip_posture`). It writes reports (CSV, PNG plots, markdown
+//! tables, progress bars), so it lives beside the solver rather than in it.
 //!
 //! * [`tags`]: each single marker hidden (Annexe H);
 //! * [`doublets`]: all 78 pairs of the 13 markers hidden: rank of the approximated Hessian JᵀJ
@@ -10,7 +13,15 @@
 //! * [`noise`]: error against marker noise (Fig. 3.8).
 //!
 //! Each study returns a serialisable summary and, when [`StudyOptions::out_dir`] is set, writes a
-//! CSV, a PNG plot and a markdown table there.
+//! CSV, a PNG plot and a markdown table there. [`output`] holds the chart and table writers the
+//! command-line reports share.
+//!
+//! ```
+//! // The 78 hidden pairs of the report's Fig. 3.2, in its order: "(2 1)", "(5 1)", "(5 2)", …
+//! let pairs = bip_study::doublet_indices();
+//! assert_eq!(pairs.len(), 78);
+//! assert_eq!(&pairs[..3], &[(0, 1), (0, 2), (1, 2)]);
+//! ```
 
 pub mod convergence;
 pub mod doublets;

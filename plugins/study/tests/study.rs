@@ -1,7 +1,7 @@
 //! The report's numerical study on the synthetic subject: outcomes that could fail, on small
 //! configurations (few postures, frames at 100 Hz).
 
-use bip_posture::study::{self, StudyOptions};
+use bip_study::StudyOptions;
 
 fn quick() -> StudyOptions {
     StudyOptions {
@@ -44,7 +44,7 @@ const PREDICTED: [(&str, usize); 19] = [
 
 #[test]
 fn a_single_hidden_tag_never_loses_rank() {
-    let s = study::tags::run(&quick()).expect("tags study");
+    let s = bip_study::tags::run(&quick()).expect("tags study");
     assert_eq!(s.tags.len(), 13);
     assert_eq!(
         s.rank_deficient, 0,
@@ -67,7 +67,7 @@ fn a_single_hidden_tag_never_loses_rank() {
 
 #[test]
 fn doublets_lose_rank_exactly_where_the_analysis_predicts_and_tracking_holds() {
-    let s = study::doublets::run(&quick()).expect("doublets study");
+    let s = bip_study::doublets::run(&quick()).expect("doublets study");
     assert_eq!(s.doublets.len(), 78);
     let found: Vec<(String, usize)> = s
         .doublets
@@ -123,7 +123,7 @@ fn doublets_lose_rank_exactly_where_the_analysis_predicts_and_tracking_holds() {
 
 #[test]
 fn triplets_of_fig_3_5() {
-    let s = study::triplets::run(&quick()).expect("triplets study");
+    let s = bip_study::triplets::run(&quick()).expect("triplets study");
     let [first, second] = &s.triplets[..] else {
         panic!("two triplets")
     };
@@ -142,9 +142,9 @@ fn triplets_of_fig_3_5() {
 
 #[test]
 fn static_convergence_reaches_machine_precision_and_tracking_needs_few_iterations() {
-    let s = study::convergence::run(&quick()).expect("convergence study");
+    let s = bip_study::convergence::run(&quick()).expect("convergence study");
     let rows = &s.per_iteration;
-    assert_eq!(rows.len(), study::convergence::MAX_K);
+    assert_eq!(rows.len(), bip_study::convergence::MAX_K);
     assert!(
         rows[0].clean_mean_l1 > 1e-3,
         "one iteration from standing cannot be exact"
@@ -168,7 +168,7 @@ fn error_grows_with_noise_and_one_millimetre_costs_under_half_a_degree() {
         frames: 60,
         ..quick()
     };
-    let s = study::noise::run(&options).expect("noise study");
+    let s = bip_study::noise::run(&options).expect("noise study");
     let rows = &s.rows;
     assert!(rows[0].tracking_error.angle_rms_deg < 1e-6);
     for w in rows.windows(2) {
@@ -198,7 +198,7 @@ fn outputs_are_written_as_csv_markdown_and_png() {
         postures: 2,
         ..quick()
     };
-    study::tags::run(&options).expect("tags study");
+    bip_study::tags::run(&options).expect("tags study");
     let csv = std::fs::read_to_string(dir.join("tags.csv")).expect("csv");
     assert_eq!(csv.lines().count(), 15, "header, baseline and 13 tags");
     let md = std::fs::read_to_string(dir.join("tags.md")).expect("md");

@@ -7,9 +7,9 @@ use super::postures::{frame_of, over_one_cycle, sagittal, subject, visible_mask}
 use super::rank::{Spectrum, spectrum};
 use super::reconstruct::{solve_cold, static_solver};
 use super::{StudyError, StudyOptions};
-use crate::Solver;
 use bip_capture::synthetic::{Subject, SubjectConfig};
 use bip_model::{Data, Model, Q, with_dims};
+use bip_posture::Solver;
 use serde::Serialize;
 use std::sync::Arc;
 
