@@ -135,25 +135,12 @@ fn simulate_runs_a_good_file() {
     assert_eq!(rows.lines().count(), 31);
 }
 
-/// Column `name` of a tab-separated OpenSim `.mot` file (after `endheader` and the names).
+/// Column `name` of an OpenSim `.mot` file.
 fn mot_column(text: &str, name: &str) -> Vec<f64> {
-    let mut lines = text.lines().skip_while(|l| l.trim() != "endheader").skip(1);
-    let names: Vec<&str> = lines.next().expect("column names").split('\t').collect();
-    let col = names
-        .iter()
-        .position(|n| n.trim() == name)
-        .unwrap_or_else(|| panic!("no column {name}"));
-    lines
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            l.split('\t')
-                .nth(col)
-                .expect("field")
-                .trim()
-                .parse()
-                .expect("number")
-        })
-        .collect()
+    bip_capture::files::sto::read(text.as_bytes())
+        .expect("a storage table")
+        .column(name)
+        .unwrap_or_else(|| panic!("no column {name}"))
 }
 
 /// `y` sampled at `ts` on `t`, linearly.

@@ -1,8 +1,9 @@
 //! CSV marker tables: `time,<label>_x,<label>_y,<label>_z,…`, one row per frame, an empty cell
 //! for a missing marker. bipmirror writes model coordinates in metres; reading assumes the same
-//! unless [`ReadOptions`] says otherwise. The rate comes from the time column.
+//! unless [`ReadOptions`] says otherwise. The rate comes from the time column. Rows and cells
+//! (with CSV quoting) are split by the `csv` crate.
 
-use super::cells::{self, BadCell};
+use super::cells::{self, BadCell, Separator, Table, TableError};
 use super::{Format, LabAxes, LengthUnit, ReadOptions, Recording, SourceInfo, labels};
 use crate::MarkerFrame;
 use std::fmt::Write as _;
@@ -24,6 +25,8 @@ pub enum CsvError {
     #[error("cannot tell the frame rate: {reason}")]
     NoRate { reason: String },
     #[error(transparent)]
+    Table(#[from] TableError),
+    #[error(transparent)]
     Axes(#[from] super::AxesError),
 }
 
@@ -36,17 +39,27 @@ fn bad(line: usize) -> impl Fn(BadCell) -> CsvError {
     }
 }
 
+/// Whether a row is a line of spaces only (skipped; a row of empty cells is not).
+fn is_space_only(cells: &[&str]) -> bool {
+    cells == [""]
+}
+
 /// Reads a CSV table from memory.
 pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, CsvError> {
     let text = String::from_utf8_lossy(bytes);
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines.next().ok_or_else(|| CsvError::BadHeader {
-        reason: "empty file".into(),
-    })?;
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let mut table = Table::new(&text, Separator::Comma, 0);
+    let mut cols: Vec<String> = Vec::new();
+    while let Some((_, cells)) = table.next_row()? {
+        if !is_space_only(&cells) {
+            cols = cells.iter().map(|c| c.to_string()).collect();
+            break;
+        }
+    }
+    if cols.is_empty() {
+        return Err(CsvError::BadHeader {
+            reason: "empty file".into(),
+        });
+    }
     if cols.first().map(|c| c.eq_ignore_ascii_case("time")) != Some(true) {
         return Err(CsvError::BadHeader {
             reason: "first column must be `time`".into(),
@@ -88,22 +101,24 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, CsvError> {
     let mut frames = Vec::new();
     // Each marker slot must be paid for by a byte of the file (see the TRC reader).
     let mut slot_budget = bytes.len();
-    for (k, line) in lines {
+    while let Some((line, c)) = table.next_row()? {
+        if is_space_only(&c) {
+            continue;
+        }
         slot_budget = slot_budget
             .checked_sub(labels.len())
             .ok_or(CsvError::RowsTooShort {
-                line: k + 1,
+                line,
                 markers: labels.len(),
             })?;
-        let c: Vec<&str> = line.split(',').collect();
-        let t = cells::number(c[0], 0).map_err(bad(k + 1))?.ok_or_else(|| {
-            bad(k + 1)(BadCell {
+        let t = cells::number(c[0], 0).map_err(bad(line))?.ok_or_else(|| {
+            bad(line)(BadCell {
                 column: 1,
                 text: c[0].chars().take(40).collect(),
             })
         })?;
         let mut f = MarkerFrame::empty(labels.clone(), t, frames.len() as u64);
-        cells::markers(&c, 1, &conversion, &mut f.markers).map_err(bad(k + 1))?;
+        cells::markers(&c, 1, &conversion, &mut f.markers).map_err(bad(line))?;
         frames.push(f);
     }
     let rate = match (frames.first(), frames.last()) {

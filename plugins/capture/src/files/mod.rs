@@ -5,7 +5,9 @@
 //! says (C3D `POINT:UNITS`/`POINT:Y_SCREEN`, TRC `Units`) or from [`ReadOptions`], and records
 //! the conversion in [`SourceInfo`]; [`read_with_plates`] adds a C3D's force plates
 //! ([`plates`]). [`Replay`] hands a recording's frames out as a live source
-//! (at its own rate or as fast as possible). See `docs/formats.md`.
+//! (at its own rate or as fast as possible). [`sto`] reads OpenSim's storage tables (`.sto`,
+//! `.mot`: the results of its IK and ID, ground forces). The text tables are split by the `csv`
+//! crate. See `docs/formats.md`.
 
 pub mod axes;
 pub mod c3d;
@@ -14,9 +16,11 @@ pub mod csv;
 mod labels;
 pub mod plates;
 mod replay;
+pub mod sto;
 pub mod trc;
 
 pub use axes::{AxesError, Axis, Conversion, LabAxes, LengthUnit};
+pub use cells::TableError;
 pub use plates::{ForcePlates, Plate, PlateAxes, PlateSample, PlateType};
 pub use replay::{Pace, Replay};
 

@@ -1,8 +1,9 @@
-//! OpenSim TRC marker files (tab-separated): `Units` in the header gives the length unit; the
-//! axes are OpenSim's (Y up, X forward) unless [`ReadOptions`] says otherwise. Empty or NaN
-//! cells are missing markers.
+//! OpenSim TRC marker files (tab-separated; a file whose first line has no tab is read as
+//! separated by runs of spaces): `Units` in the header gives the length unit; the axes are
+//! OpenSim's (Y up, X forward) unless [`ReadOptions`] says otherwise. Empty or NaN cells are
+//! missing markers. Rows and cells are split by the `csv` crate.
 
-use super::cells::{self, BadCell};
+use super::cells::{self, BadCell, Separator, Table, TableError};
 use super::{
     Format, LabAxes, LengthUnit, ReadOptions, Recording, SourceInfo, WriteOptions, labels,
 };
@@ -32,17 +33,13 @@ pub enum TrcError {
     #[error("no usable frame rate (DataRate {rate})")]
     NoRate { rate: f64 },
     #[error(transparent)]
+    Table(#[from] TableError),
+    #[error(transparent)]
     Axes(#[from] super::AxesError),
 }
 
-/// Splits a TRC line into cells: by tabs, or by runs of spaces when the line has no tab.
-fn split_cells(line: &str) -> Vec<&str> {
-    if line.contains('\t') {
-        line.split('\t').map(str::trim).collect()
-    } else {
-        line.split_whitespace().collect()
-    }
-}
+/// Lines of the TRC header: the file type, the keys, their values, the labels, the axes.
+const HEADER_LINES: usize = 5;
 
 /// The error of a bad cell on line `line`.
 fn bad(line: usize) -> impl Fn(BadCell) -> TrcError {
@@ -56,19 +53,31 @@ fn bad(line: usize) -> impl Fn(BadCell) -> TrcError {
 /// Reads a TRC file from memory.
 pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
     let text = String::from_utf8_lossy(bytes);
-    let mut lines = text.lines();
-    let first = lines.next().unwrap_or_default();
+    let first = text.lines().next().unwrap_or_default();
     if !first.starts_with("PathFileType") {
         return Err(TrcError::NotTrc {
             reason: "first line does not start with PathFileType".into(),
         });
     }
-    let keys = split_cells(lines.next().unwrap_or_default());
-    let values = split_cells(lines.next().unwrap_or_default());
+    let separator = Separator::of_line(first);
+    let body_start = text
+        .match_indices('\n')
+        .nth(HEADER_LINES - 1)
+        .map_or(text.len(), |(i, _)| i + 1);
+    // The header's rows by line number (an empty line has none).
+    let mut header: [Vec<String>; HEADER_LINES] = Default::default();
+    let mut head = Table::new(&text[..body_start], separator, 0);
+    while let Some((line, cells)) = head.next_row()? {
+        if let Some(row) = line.checked_sub(1).and_then(|i| header.get_mut(i)) {
+            *row = cells.iter().map(|c| c.to_string()).collect();
+        }
+    }
+    let [_, keys, values, label_cells, _] = &header;
     let field = |name: &str| {
         keys.iter()
             .position(|k| k.eq_ignore_ascii_case(name))
-            .and_then(|i| values.get(i).copied())
+            .and_then(|i| values.get(i))
+            .map(String::as_str)
     };
     let header_number = |name: &str| -> Result<f64, TrcError> {
         let text = field(name).unwrap_or_default();
@@ -82,7 +91,6 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
     if !(rate.is_finite() && rate > 0.0) {
         return Err(TrcError::NoRate { rate });
     }
-    let label_cells = split_cells(lines.next().unwrap_or_default());
     let mut raw_labels: Vec<String> = label_cells
         .iter()
         .skip(2)
@@ -116,13 +124,11 @@ pub fn read(bytes: &[u8], opts: &ReadOptions) -> Result<Recording, TrcError> {
     }
     let (conversion, units_from, axes_from) =
         opts.resolve(file_unit, None, LengthUnit::Mm, LabAxes::MODEL)?;
-    let _ = lines.next(); // X1 Y1 Z1 ...
     let mut frames = Vec::new();
     let mut first_frame = None;
-    for (k, line) in lines.enumerate() {
-        let line_no = k + 6;
-        let c = split_cells(line);
-        if c.iter().all(|s| s.is_empty()) {
+    let mut rows = Table::new(&text[body_start..], separator, HEADER_LINES);
+    while let Some((line_no, c)) = rows.next_row()? {
+        if cells::is_blank(&c) {
             continue;
         }
         let i = frames.len();

@@ -588,6 +588,90 @@ fn trc_and_csv_roundtrip() {
     assert!((q - Point3::new(p.x, p.z, -p.y)).norm() < 1e-9);
 }
 
+/// `text` with cell `column` (1-based) of line `line` (1-based) replaced by `cell`.
+fn with_cell(text: &str, sep: char, line: usize, column: usize, cell: &str) -> String {
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut cells: Vec<&str> = lines[line - 1].split(sep).collect();
+    cells[column - 1] = cell;
+    lines[line - 1] = cells.join(&sep.to_string());
+    lines.join("\n") + "\n"
+}
+
+/// A malformed row is an error naming the file, the line and the column (as counted in the
+/// file, blank lines included); a TRC whose tabs became runs of spaces reads the same; a quoted
+/// CSV header cell is one cell.
+#[test]
+fn malformed_rows_name_the_file_line_and_column() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rec = sample_recording();
+    for (name, sep, line) in [("bad.trc", '\t', 9), ("bad.csv", ',', 4)] {
+        let path = dir.path().join(name);
+        files::write(&path, &rec).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, with_cell(&text, sep, line, 4, "0.5e")).unwrap();
+        let e = files::read(&path, &ReadOptions::default()).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with(&path.display().to_string())
+                && msg.ends_with(&format!("line {line}, column 4: \"0.5e\" is not a number")),
+            "{msg}"
+        );
+        // A row cut short of its markers reads them as missing, as before.
+        let short: String = text
+            .lines()
+            .enumerate()
+            .map(|(k, l)| {
+                if k + 1 == line {
+                    l.split(sep)
+                        .take(3)
+                        .collect::<Vec<_>>()
+                        .join(&sep.to_string())
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        std::fs::write(&path, short).unwrap();
+        let back = files::read(&path, &ReadOptions::default()).unwrap();
+        let row = if name.ends_with("trc") {
+            line - 7
+        } else {
+            line - 2
+        };
+        assert!(back.frames[row].markers.iter().all(Option::is_none));
+        assert_eq!(back.frames.len(), rec.frames.len());
+    }
+
+    // Runs of spaces instead of tabs (every marker present: spaces cannot mark a gap).
+    for f in &mut rec.frames {
+        for (m, p) in f.markers.iter_mut().enumerate() {
+            p.get_or_insert(Point3::new(0.1 * m as f64, 1.0, f.time));
+        }
+    }
+    let tabs = dir.path().join("tabs.trc");
+    files::write(&tabs, &rec).unwrap();
+    let spaced = dir.path().join("spaces.trc");
+    let text = std::fs::read_to_string(&tabs).unwrap();
+    std::fs::write(&spaced, text.replace('\t', "   ")).unwrap();
+    let (a, b) = (
+        files::read(&tabs, &ReadOptions::default()).unwrap(),
+        files::read(&spaced, &ReadOptions::default()).unwrap(),
+    );
+    assert_same_frames(&a, &b, 1e-12);
+
+    let quoted = dir.path().join("quoted.csv");
+    std::fs::write(
+        &quoted,
+        "\"time\",\"a,b_x\",\"a,b_y\",\"a,b_z\"\n0,1,2,3\n0.5,1,2,\n",
+    )
+    .unwrap();
+    let q = files::read(&quoted, &ReadOptions::default()).unwrap();
+    assert_eq!(q.labels[0], "a,b");
+    assert_eq!(q.frames[0].markers[0], Some(Point3::new(1.0, 2.0, 3.0)));
+    assert_eq!(q.frames[1].markers[0], None);
+}
+
 #[test]
 fn opensim_trc_reads_in_metres_y_up() {
     let Some(dir) = bip_testkit::shared_data() else {

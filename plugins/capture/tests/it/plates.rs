@@ -230,17 +230,12 @@ fn walking_forces_equal_opensims_exports() {
         let (rec, fp) = read(&base.join(format!("walking{n}.c3d")));
         assert_eq!((fp.plates.len(), fp.rate_hz), (2, 2000.0));
         assert_eq!(fp.n_samples(), rec.analog.as_ref().unwrap().n_samples());
-        let text = std::fs::read_to_string(base.join(format!("reference/std_walking{n}_grfs.sto")))
-            .unwrap();
-        let mut lines = text.lines().skip_while(|l| l.trim() != "endheader").skip(1);
-        let header: Vec<&str> = lines.next().unwrap().split_whitespace().collect();
-        let col = |c: &str| header.iter().position(|h| *h == c).unwrap();
+        let sto = base.join(format!("reference/std_walking{n}_grfs.sto"));
+        let text = std::fs::read_to_string(&sto).unwrap();
+        let table = files::sto::read(text.as_bytes()).unwrap();
+        let col = |c: &str| table.index(c).unwrap();
         let mut rows = 0;
-        for line in lines.filter(|l| !l.trim().is_empty()) {
-            let v: Vec<f64> = line
-                .split_whitespace()
-                .map(|x| x.parse().unwrap())
-                .collect();
+        for v in &table.rows {
             let s = (v[0] * fp.rate_hz).round() as usize;
             for (k, plate) in fp.plates.iter().enumerate() {
                 let get = |q: &str| {

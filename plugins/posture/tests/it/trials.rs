@@ -16,21 +16,12 @@ fn read(path: &Path) -> Recording {
 
 /// The columns `names` of an OpenSim `.mot` (time first), one row per line.
 fn mot_columns(path: &Path, names: &[&str]) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(path).expect("reference .mot");
-    let mut lines = text.lines().skip_while(|l| l.trim() != "endheader").skip(1);
-    let header: Vec<&str> = lines.next().expect("header").split_whitespace().collect();
-    let idx: Vec<usize> = names
+    let bytes = std::fs::read(path).expect("reference .mot");
+    let table = files::sto::read(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    names
         .iter()
-        .map(|n| header.iter().position(|h| h == n).expect("column"))
-        .collect();
-    let mut cols = vec![Vec::new(); names.len()];
-    for l in lines.filter(|l| !l.trim().is_empty()) {
-        let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
-        for (c, &i) in idx.iter().enumerate() {
-            cols[c].push(v[i]);
-        }
-    }
-    cols
+        .map(|n| table.column(n).unwrap_or_else(|| panic!("no column {n}")))
+        .collect()
 }
 
 /// Pearson correlation and the RMS of the difference once its mean is removed.
