@@ -37,6 +37,14 @@ pub struct CalibrateArgs {
     pub read: ReadArgs,
 }
 
+/// The built-in marker set called `name`, or the set file at `name`.
+pub fn named_set(name: &str, model: &Model) -> Result<MarkerSet, super::CliError> {
+    match MarkerSet::builtin(name, model) {
+        Some(s) => Ok(s),
+        None => Ok(MarkerSet::load(name, model)?),
+    }
+}
+
 /// The marker set named by `name`, or detected from `labels`; the name used.
 pub fn choose_set(
     name: Option<&str>,
@@ -44,10 +52,7 @@ pub fn choose_set(
     model: &Model,
 ) -> Result<(MarkerSet, String), super::CliError> {
     match name {
-        Some(n) => match MarkerSet::builtin(n, model) {
-            Some(s) => Ok((s, n.to_string())),
-            None => Ok((MarkerSet::load(n, model)?, n.to_string())),
-        },
+        Some(n) => Ok((named_set(n, model)?, n.to_string())),
         None => {
             let d = MarkerSet::detect(labels, model);
             match d.set {

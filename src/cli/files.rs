@@ -1,10 +1,12 @@
 //! `bipmirror recover`, `inspect` and `convert`: the recorder's journal to C3D, a description of
-//! a recording (header, rate, units and axes conversion, labels with missing counts, analog,
-//! force plates, events), and conversion between C3D, TRC and CSV by extension.
+//! a recording (header, rate, units and axes conversion, labels with missing counts, which
+//! markers of the marker set were found, missing or unused, analog, force plates, events), and
+//! conversion between C3D, TRC and CSV by extension.
 
-use super::CliResult;
+use super::{CliError, CliResult};
 use bip_capture::files::{self, Axis, LengthUnit, ReadOptions, WriteOptions};
 use bip_capture::recorder::{self, RecordingSummary};
+use bip_model::{MarkerSet, Model, SetMatch};
 use std::path::PathBuf;
 
 /// How to read coordinates a file does not describe (or to override what it says).
@@ -50,6 +52,10 @@ pub struct InspectArgs {
     /// Print the description as one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Marker set to compare the labels with: a built-in name (plug-in-gait, opensim-gait2354,
+    /// joint-centres, report13, all19) or a set file; detected from the labels when omitted.
+    #[arg(long)]
+    pub markers: Option<String>,
     #[command(flatten)]
     pub read: ReadArgs,
 }
@@ -120,6 +126,79 @@ struct AnalogReport<'a> {
     labels: &'a [String],
 }
 
+/// How the labels fit a marker set: the one given with `--markers`, else the built-in set
+/// detected from the labels, else the closest built-in set.
+#[derive(serde::Serialize)]
+struct MarkerSetReport {
+    /// `markers` (given with --markers), `detected`, or `closest` (no built-in set fits).
+    chosen: &'static str,
+    /// Every required marker of the set is in the file.
+    fits: bool,
+    #[serde(flatten)]
+    matching: SetMatch,
+    /// When no built-in set fits: the closest ones and what they lack.
+    note: Option<String>,
+}
+
+impl MarkerSetReport {
+    fn new(markers: Option<&str>, labels: &[String]) -> Result<Self, CliError> {
+        let model = Model::bip2000();
+        if let Some(name) = markers {
+            let matching = super::calibrate::named_set(name, &model)?.matching(labels);
+            return Ok(MarkerSetReport {
+                chosen: "markers",
+                fits: matching.fits(),
+                matching,
+                note: None,
+            });
+        }
+        let detection = MarkerSet::detect(labels, &model);
+        let fits = detection.set.is_some();
+        let note = (!fits).then(|| detection.explain());
+        let matching = detection
+            .ranking
+            .into_iter()
+            .next()
+            .ok_or("no built-in marker set to compare the labels with")?;
+        Ok(MarkerSetReport {
+            chosen: if fits { "detected" } else { "closest" },
+            fits,
+            matching,
+            note,
+        })
+    }
+
+    /// The lines of the text report.
+    fn lines(&self) -> Vec<String> {
+        let m = &self.matching;
+        let how = match self.chosen {
+            "markers" => "given",
+            other => other,
+        };
+        let verdict = if self.fits { "fits" } else { "does NOT fit" };
+        let mut out = vec![format!(
+            "marker set {} ({how}, {verdict}): {} found, {} required and {} optional missing, {} labels unused",
+            m.set,
+            m.found.len(),
+            m.missing_required.len(),
+            m.missing_optional.len(),
+            m.unused.len()
+        )];
+        for (what, list) in [
+            ("found", &m.found),
+            ("missing (required)", &m.missing_required),
+            ("missing (optional)", &m.missing_optional),
+            ("unused", &m.unused),
+        ] {
+            if !list.is_empty() {
+                out.push(format!("  {what:<19} {}", list.join(" ")));
+            }
+        }
+        out.extend(self.note.iter().map(|n| format!("  {n}")));
+        out
+    }
+}
+
 #[derive(serde::Serialize)]
 struct InspectReport<'a> {
     file: String,
@@ -137,6 +216,7 @@ struct InspectReport<'a> {
     axes_from: files::Origin,
     labels: Vec<LabelReport<'a>>,
     missing_total: usize,
+    marker_set: MarkerSetReport,
     analog: Option<AnalogReport<'a>>,
     events: &'a [files::Event],
     force_plates: super::forces::PlatesReport,
@@ -173,6 +253,7 @@ pub fn inspect(a: InspectArgs) -> CliResult {
             })
             .collect(),
         missing_total: missing.iter().sum(),
+        marker_set: MarkerSetReport::new(a.markers.as_deref(), &rec.labels)?,
         analog: rec.analog.as_ref().map(|an| AnalogReport {
             channels: an.channels(),
             rate_hz: an.rate_hz,
@@ -215,6 +296,9 @@ pub fn inspect(a: InspectArgs) -> CliResult {
             l.missing,
             100.0 * l.missing as f64 / n
         );
+    }
+    for line in report.marker_set.lines() {
+        println!("{line}");
     }
     match &report.analog {
         Some(an) => println!(

@@ -55,10 +55,7 @@ pub struct SolveOptions {
 
 impl SolveOptions {
     pub fn marker_set(&self, model: &Model) -> Result<MarkerSet, CliError> {
-        match MarkerSet::builtin(&self.markers, model) {
-            Some(set) => Ok(set),
-            None => Ok(MarkerSet::load(&self.markers, model)?),
-        }
+        super::calibrate::named_set(&self.markers, model)
     }
 
     pub fn solver_config(&self) -> Result<SolverConfig, CliError> {

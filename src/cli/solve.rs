@@ -19,7 +19,7 @@ use bip_posture::angles::difference;
 use bip_posture::clinical::mot_text;
 use bip_posture::{DimensionMode, Posture, Solver, SolverConfig, calibrate_frames};
 
-use super::calibrate::choose_set;
+use super::calibrate::{choose_set, named_set};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::CliResult;
@@ -181,7 +181,7 @@ fn solve_all(
         .clone()
         .or_else(|| subject.as_ref().map(|s| s.marker_set.clone()));
     let probe = match &named {
-        Some(n) => marker_set(n, model)?,
+        Some(n) => named_set(n, model)?,
         None => MarkerSet::report13(model),
     };
     let input = load_input(a, model, &probe)?;
@@ -282,13 +282,6 @@ pub fn solve_recording(path: &Path) -> Result<(Vec<f64>, Vec<Q>), Box<dyn std::e
         input.frames.iter().map(|f| f.time).collect(),
         postures.iter().map(|p| p.q).collect(),
     ))
-}
-
-fn marker_set(name: &str, model: &Model) -> Result<MarkerSet, Box<dyn std::error::Error>> {
-    match MarkerSet::builtin(name, model) {
-        Some(set) => Ok(set),
-        None => Ok(MarkerSet::load(name, model)?),
-    }
 }
 
 /// The solver settings of the options; the calibration window is at most the recording.

@@ -262,3 +262,112 @@ fn subject01_contacts_follow_its_force_plates() {
         assert!(r >= 0.95, "{plate}: vertical force correlation {r:.3}");
     }
 }
+
+/// A CSV marker table (model axes, metres) with these labels and two frames.
+fn marker_csv(labels: &[&str]) -> String {
+    let mut s = String::from("time");
+    for l in labels {
+        s.push_str(&format!(",{l}_x,{l}_y,{l}_z"));
+    }
+    s.push('\n');
+    for k in 0..2 {
+        s.push_str(&format!("{}", k as f64 * 0.01));
+        for i in 0..labels.len() {
+            s.push_str(&format!(",{k},1,0.{i}"));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// `inspect` says which markers of the detected (or `--markers`) set the file has, lacks, and
+/// which of its labels no marker of the set uses.
+#[test]
+fn inspect_names_the_found_missing_and_unused_markers_of_the_set() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("pig.csv");
+    // Plug-in Gait's required lower body under a Vicon subject prefix, one of its optional
+    // thigh markers, and a label of no set.
+    let labels = [
+        "Subject01:RASI",
+        "Subject01:LASI",
+        "Subject01:RKNE",
+        "Subject01:LKNE",
+        "Subject01:RANK",
+        "Subject01:LANK",
+        "Subject01:RTOE",
+        "Subject01:LTOE",
+        "Subject01:RTHI",
+        "Subject01:Junk",
+    ];
+    std::fs::write(&path, marker_csv(&labels)).expect("write the table");
+    let file = path.to_str().expect("UTF-8 temp path");
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = bipmirror(args);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).expect("JSON")["marker_set"]
+            .clone()
+    };
+    let names = |v: &serde_json::Value| -> Vec<String> {
+        v.as_array()
+            .expect("a list")
+            .iter()
+            .map(|s| s.as_str().expect("a label").to_string())
+            .collect()
+    };
+
+    let m = json(&["inspect", file, "--json"]);
+    assert_eq!(
+        (&m["set"], &m["chosen"], &m["fits"]),
+        (&"plug-in-gait".into(), &"detected".into(), &true.into()),
+        "{m}"
+    );
+    let found = names(&m["found"]);
+    assert_eq!(found.len(), 9, "{m}");
+    assert!(found.iter().any(|l| l == "RTHI") && !found.iter().any(|l| l == "LTHI"));
+    assert!(names(&m["missing_required"]).is_empty());
+    assert!(
+        names(&m["missing_optional"]).iter().any(|l| l == "LTHI"),
+        "{m}"
+    );
+    assert_eq!(names(&m["unused"]), ["Subject01:Junk"]);
+    assert!(m["note"].is_null());
+
+    let m = json(&["inspect", file, "--json", "--markers", "report13"]);
+    assert_eq!(
+        (&m["set"], &m["chosen"], &m["fits"]),
+        (&"report13".into(), &"markers".into(), &false.into()),
+        "{m}"
+    );
+    assert!(names(&m["found"]).is_empty());
+    assert_eq!(names(&m["missing_required"]).len(), 13);
+    assert_eq!(names(&m["unused"]).len(), labels.len());
+
+    let none = dir.path().join("none.csv");
+    std::fs::write(&none, marker_csv(&["A", "B"])).expect("write the table");
+    let out = bipmirror(&["inspect", none.to_str().expect("UTF-8 temp path")]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("(closest, does NOT fit)"), "{text}");
+    assert!(
+        text.contains("no built-in marker set fits these labels; closest:"),
+        "{text}"
+    );
+    assert!(text.contains("unused") && text.contains(" A B\n"), "{text}");
+
+    let out = bipmirror(&["inspect", file, "--markers", "no-such-set.ron"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("no-such-set.ron") && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+}
