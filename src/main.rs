@@ -58,6 +58,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    cli::pipe::quiet_on_broken_pipe();
     let cli = Cli::parse();
     let result = match cli.command {
         None => cli::gui::live(cli.live),
@@ -80,6 +81,7 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if cli::pipe::is_closed_stdout(&*e) => ExitCode::from(cli::pipe::BROKEN_PIPE_STATUS),
         Err(e) => {
             eprintln!("bipmirror: {e}");
             ExitCode::FAILURE

@@ -8,6 +8,7 @@ pub mod forces;
 pub mod gui;
 pub mod headless;
 pub mod model;
+pub mod pipe;
 pub mod report;
 pub mod serial;
 pub mod simulate;

@@ -371,3 +371,33 @@ fn inspect_names_the_found_missing_and_unused_markers_of_the_set() {
         "{stderr}"
     );
 }
+
+/// Output into a pipe its reader closed early (`bipmirror inspect FILE | head -1`): the command
+/// stops quietly with the status of a process that SIGPIPE ended, not a panic.
+#[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("wide.csv");
+    // A line per label: far more than a pipe holds (64 KiB) and the reader's buffer.
+    let labels: Vec<String> = (0..5000).map(|i| format!("M{i:04}")).collect();
+    let labels: Vec<&str> = labels.iter().map(String::as_str).collect();
+    std::fs::write(&path, marker_csv(&labels)).expect("write the table");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_bipmirror"))
+        .args(["inspect", path.to_str().expect("UTF-8 temp path")])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run bipmirror");
+    let mut first = String::new();
+    // The reader is dropped at the end of this statement: the pipe closes mid-output.
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut first)
+        .expect("the first line");
+    assert!(first.starts_with("file: "), "{first}");
+    let out = child.wait_with_output().expect("wait for bipmirror");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.is_empty(), "{stderr}");
+    assert_eq!(out.status.code(), Some(141));
+}
