@@ -21,6 +21,14 @@ pub struct RecordingPlan {
     pub cfg: SolverConfig,
 }
 
+/// The built-in marker set called `name`, or the set file at `name`.
+pub fn named_set(name: &str, model: &Model) -> Result<MarkerSet, String> {
+    match MarkerSet::builtin(name, model) {
+        Some(s) => Ok(s),
+        None => MarkerSet::load(name, model).map_err(|e| e.to_string()),
+    }
+}
+
 /// The marker set named by `name`, or detected from `labels`; the name used. A recording that
 /// fits no built-in set gets the message saying which come closest and what they lack.
 pub fn choose_set(
@@ -29,12 +37,7 @@ pub fn choose_set(
     model: &Model,
 ) -> Result<(MarkerSet, String), String> {
     match name {
-        Some(n) => match MarkerSet::builtin(n, model) {
-            Some(s) => Ok((s, n.to_string())),
-            None => MarkerSet::load(n, model)
-                .map(|s| (s, n.to_string()))
-                .map_err(|e| e.to_string()),
-        },
+        Some(n) => named_set(n, model).map(|s| (s, n.to_string())),
         None => {
             let d = MarkerSet::detect(labels, model);
             match d.set {

@@ -135,25 +135,12 @@ fn simulate_runs_a_good_file() {
     assert_eq!(rows.lines().count(), 31);
 }
 
-/// Column `name` of a tab-separated OpenSim `.mot` file (after `endheader` and the names).
+/// Column `name` of an OpenSim `.mot` file.
 fn mot_column(text: &str, name: &str) -> Vec<f64> {
-    let mut lines = text.lines().skip_while(|l| l.trim() != "endheader").skip(1);
-    let names: Vec<&str> = lines.next().expect("column names").split('\t').collect();
-    let col = names
-        .iter()
-        .position(|n| n.trim() == name)
-        .unwrap_or_else(|| panic!("no column {name}"));
-    lines
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            l.split('\t')
-                .nth(col)
-                .expect("field")
-                .trim()
-                .parse()
-                .expect("number")
-        })
-        .collect()
+    bip_capture::files::sto::read(text.as_bytes())
+        .expect("a storage table")
+        .column(name)
+        .unwrap_or_else(|| panic!("no column {name}"))
 }
 
 /// `y` sampled at `ts` on `t`, linearly.
@@ -274,4 +261,143 @@ fn subject01_contacts_follow_its_force_plates() {
         let r = correlation(&theirs, &mine);
         assert!(r >= 0.95, "{plate}: vertical force correlation {r:.3}");
     }
+}
+
+/// A CSV marker table (model axes, metres) with these labels and two frames.
+fn marker_csv(labels: &[&str]) -> String {
+    let mut s = String::from("time");
+    for l in labels {
+        s.push_str(&format!(",{l}_x,{l}_y,{l}_z"));
+    }
+    s.push('\n');
+    for k in 0..2 {
+        s.push_str(&format!("{}", k as f64 * 0.01));
+        for i in 0..labels.len() {
+            s.push_str(&format!(",{k},1,0.{i}"));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// `inspect` says which markers of the detected (or `--markers`) set the file has, lacks, and
+/// which of its labels no marker of the set uses.
+#[test]
+fn inspect_names_the_found_missing_and_unused_markers_of_the_set() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("pig.csv");
+    // Plug-in Gait's required lower body under a Vicon subject prefix, one of its optional
+    // thigh markers, and a label of no set.
+    let labels = [
+        "Subject01:RASI",
+        "Subject01:LASI",
+        "Subject01:RKNE",
+        "Subject01:LKNE",
+        "Subject01:RANK",
+        "Subject01:LANK",
+        "Subject01:RTOE",
+        "Subject01:LTOE",
+        "Subject01:RTHI",
+        "Subject01:Junk",
+    ];
+    std::fs::write(&path, marker_csv(&labels)).expect("write the table");
+    let file = path.to_str().expect("UTF-8 temp path");
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = bipmirror(args);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).expect("JSON")["marker_set"]
+            .clone()
+    };
+    let names = |v: &serde_json::Value| -> Vec<String> {
+        v.as_array()
+            .expect("a list")
+            .iter()
+            .map(|s| s.as_str().expect("a label").to_string())
+            .collect()
+    };
+
+    let m = json(&["inspect", file, "--json"]);
+    assert_eq!(
+        (&m["set"], &m["chosen"], &m["fits"]),
+        (&"plug-in-gait".into(), &"detected".into(), &true.into()),
+        "{m}"
+    );
+    let found = names(&m["found"]);
+    assert_eq!(found.len(), 9, "{m}");
+    assert!(found.iter().any(|l| l == "RTHI") && !found.iter().any(|l| l == "LTHI"));
+    assert!(names(&m["missing_required"]).is_empty());
+    assert!(
+        names(&m["missing_optional"]).iter().any(|l| l == "LTHI"),
+        "{m}"
+    );
+    assert_eq!(names(&m["unused"]), ["Subject01:Junk"]);
+    assert!(m["note"].is_null());
+
+    let m = json(&["inspect", file, "--json", "--markers", "report13"]);
+    assert_eq!(
+        (&m["set"], &m["chosen"], &m["fits"]),
+        (&"report13".into(), &"markers".into(), &false.into()),
+        "{m}"
+    );
+    assert!(names(&m["found"]).is_empty());
+    assert_eq!(names(&m["missing_required"]).len(), 13);
+    assert_eq!(names(&m["unused"]).len(), labels.len());
+
+    let none = dir.path().join("none.csv");
+    std::fs::write(&none, marker_csv(&["A", "B"])).expect("write the table");
+    let out = bipmirror(&["inspect", none.to_str().expect("UTF-8 temp path")]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("(closest, does NOT fit)"), "{text}");
+    assert!(
+        text.contains("no built-in marker set fits these labels; closest:"),
+        "{text}"
+    );
+    assert!(text.contains("unused") && text.contains(" A B\n"), "{text}");
+
+    let out = bipmirror(&["inspect", file, "--markers", "no-such-set.ron"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("no-such-set.ron") && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+}
+
+/// Output into a pipe its reader closed early (`bipmirror inspect FILE | head -1`): the command
+/// stops quietly with the status of a process that SIGPIPE ended, not a panic.
+#[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("wide.csv");
+    // A line per label: far more than a pipe holds (64 KiB) and the reader's buffer.
+    let labels: Vec<String> = (0..5000).map(|i| format!("M{i:04}")).collect();
+    let labels: Vec<&str> = labels.iter().map(String::as_str).collect();
+    std::fs::write(&path, marker_csv(&labels)).expect("write the table");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_bipmirror"))
+        .args(["inspect", path.to_str().expect("UTF-8 temp path")])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run bipmirror");
+    let mut first = String::new();
+    // The reader is dropped at the end of this statement: the pipe closes mid-output.
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut first)
+        .expect("the first line");
+    assert!(first.starts_with("file: "), "{first}");
+    let out = child.wait_with_output().expect("wait for bipmirror");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.is_empty(), "{stderr}");
+    assert_eq!(out.status.code(), Some(141));
 }
