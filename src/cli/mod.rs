@@ -13,6 +13,7 @@ pub mod serial;
 pub mod simulate;
 pub mod solve;
 pub mod study;
+pub mod validation;
 
 /// What a subcommand reports to `main` on failure: one line for the user.
 pub type CliError = Box<dyn std::error::Error>;

@@ -3,7 +3,9 @@
 //! `.mot` (named coordinates, degrees for angles, then the clinical angles), with a summary or
 //! `--json` statistics (per-marker residuals and outliers included). The marker set is
 //! detected from the labels unless named; a subject file (`calibrate`) gives the dimensions and
-//! offsets, else they are calibrated on a window chosen over the recording.
+//! offsets, else they are calibrated on a window chosen over the recording. Solve-time
+//! percentiles come from the pipeline's [`Histogram`] (one definition for the whole program);
+//! `--report DIR` compares the angles with a reference ([`super::validation`]).
 
 use std::ffi::OsStr;
 use std::fmt::Write as _;
@@ -19,7 +21,10 @@ use bip_posture::angles::difference;
 use bip_posture::clinical::mot_text;
 use bip_posture::{DimensionMode, Posture, Solver, SolverConfig, calibrate_frames};
 
+use bipmirror::pipeline::histogram::Histogram;
+
 use super::calibrate::choose_set;
+use super::validation::{self, Comparison};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::CliResult;
@@ -73,6 +78,14 @@ pub struct SolveArgs {
     /// Print machine-readable statistics (JSON) instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// Write a validation report into DIR (validation.md, knee.png, hip.png, ankle.png): BIP's
+    /// clinical knee, hip and ankle angles against --reference, or against the Plug-in Gait
+    /// angles the C3D itself carries.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// OpenSim's IK of the same trial (.mot) for --report.
+    #[arg(long, value_name = "IK.mot", requires = "report")]
+    pub reference: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -115,6 +128,9 @@ struct Stats {
     markers: Vec<MarkerStats>,
     /// Synthetic input only: RMS error of the joint and pelvis angles against the truth.
     truth_angle_rms_deg: Option<f64>,
+    /// With --report: BIP's angles against the reference.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    validation: Option<Vec<Comparison>>,
     outputs: Vec<PathBuf>,
 }
 
@@ -155,7 +171,34 @@ pub fn run(a: SolveArgs) -> CliResult {
         };
         std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
-    let stats = statistics(&solver, &input, &postures, markers, outputs);
+    let mut stats = statistics(&solver, &input, &postures, markers, outputs);
+    if let Some(dir) = &a.report {
+        let path = a
+            .input
+            .as_deref()
+            .ok_or("--report needs an INPUT recording")?;
+        let reference = match &a.reference {
+            Some(r) => validation::opensim_mot(r)?,
+            None => validation::vicon_angles(path)?,
+        };
+        let times: Vec<f64> = input.frames.iter().map(|f| f.time).collect();
+        let qs: Vec<Q> = postures.iter().map(|p| p.q).collect();
+        let comparisons = validation::compare(&reference, &times, &qs);
+        stats.validation = Some(comparisons.clone());
+        let trial = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        validation::write_report(
+            dir,
+            &trial,
+            &reference,
+            &times,
+            &qs,
+            &comparisons,
+            &serde_json::to_value(&stats)?,
+        )?;
+    }
     let mut out = std::io::stdout().lock();
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&stats)?)?;
@@ -402,14 +445,6 @@ fn csv_text(frames: &[MarkerFrame], postures: &[Posture]) -> String {
     s
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[k.min(sorted.len() - 1)]
-}
-
 fn statistics(
     solver: &Solver,
     input: &Input,
@@ -417,8 +452,10 @@ fn statistics(
     markers: Vec<MarkerStats>,
     outputs: Vec<PathBuf>,
 ) -> Stats {
-    let mut times: Vec<f64> = postures.iter().map(|p| p.report.solve_time_us).collect();
-    times.sort_by(f64::total_cmp);
+    let mut times = Histogram::default();
+    for p in postures {
+        times.record(p.report.solve_time_us);
+    }
     let n = postures.len().max(1) as f64;
     let fitted: Vec<&Posture> = postures
         .iter()
@@ -451,9 +488,9 @@ fn statistics(
         frames: postures.len(),
         rate_hz: input.rate_hz,
         marker_set: solver.marker_set().name().to_string(),
-        solve_time_us_median: percentile(&times, 0.5),
-        solve_time_us_p99: percentile(&times, 0.99),
-        solve_time_us_max: times.last().copied().unwrap_or(0.0),
+        solve_time_us_median: times.quantile(0.5),
+        solve_time_us_p99: times.quantile(0.99),
+        solve_time_us_max: times.max(),
         iterations_mean: postures
             .iter()
             .map(|p| p.report.iterations as f64)
@@ -489,6 +526,7 @@ fn statistics(
             .unwrap_or_default(),
         markers,
         truth_angle_rms_deg,
+        validation: None,
         outputs,
     }
 }
@@ -563,6 +601,13 @@ fn print_summary(out: &mut impl std::io::Write, s: &Stats) -> std::io::Result<()
     )?;
     if let Some(e) = s.truth_angle_rms_deg {
         writeln!(out, "  against the synthetic truth: angle RMS {e:.4} deg")?;
+    }
+    for c in s.validation.iter().flatten() {
+        writeln!(
+            out,
+            "  {:<22} r {:.3}, offset-free RMS {:.1} deg, offset {:+.1} deg ({} samples)",
+            c.angle, c.r, c.rms_deg, c.offset_deg, c.samples
+        )?;
     }
     for p in &s.outputs {
         writeln!(out, "  wrote {}", p.display())?;

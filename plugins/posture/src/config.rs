@@ -33,8 +33,13 @@ pub struct SolverConfig {
     pub tolerance_m: f64,
     /// ... or when a Gauss-Newton step is below this (∞-norm, rad or m) ...
     pub step_tolerance: f64,
-    /// ... or when the next step would lower the cost by less than this fraction of it.
+    /// ... or when the next step would lower the cost by less than this fraction of it ...
     pub decrease_tolerance: f64,
+    /// ... or when an accepted Gauss-Newton step moved no marker by more than this fraction of
+    /// the residual RMS after it (the next step, smaller still, would be lost in the marker
+    /// noise: this saves the iteration that only finds the step small on real data).
+    #[serde(default = "default_step_fraction")]
+    pub step_fraction: f64,
     /// Fewer visible markers than this: the frame holds the prediction.
     pub min_markers: usize,
     /// Singular values of J below `rank_tolerance · σ_max` do not count in the rank.
@@ -77,6 +82,10 @@ fn default_target_std() -> f64 {
     0.03
 }
 
+fn default_step_fraction() -> f64 {
+    0.01
+}
+
 fn default_outlier_m() -> f64 {
     0.05
 }
@@ -95,6 +104,7 @@ impl Default for SolverConfig {
             tolerance_m: 1e-10,
             step_tolerance: 1e-8,
             decrease_tolerance: 1e-6,
+            step_fraction: default_step_fraction(),
             min_markers: 3,
             rank_tolerance: 1e-6,
             observability_threshold: 1e-4,
@@ -146,6 +156,7 @@ impl SolverConfig {
         positive("tolerance_m", self.tolerance_m)?;
         positive("step_tolerance", self.step_tolerance)?;
         positive("decrease_tolerance", self.decrease_tolerance)?;
+        positive("step_fraction", self.step_fraction)?;
         positive("rank_tolerance", self.rank_tolerance)?;
         positive("observability_threshold", self.observability_threshold)?;
         positive("null_component_threshold", self.null_component_threshold)?;

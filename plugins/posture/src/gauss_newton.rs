@@ -12,6 +12,11 @@
 //! kept only if it lowers the cost; otherwise μ grows and the subproblem is solved again. Pelvis
 //! rotations have no bounds and are wrapped. All buffers are sized once: no allocation.
 //!
+//! The iteration stops when the residual vanishes, the step is negligible, the next step would
+//! lower the cost by less than `decrease_tolerance` of it, or an accepted undamped step moved no
+//! marker by more than `step_fraction` of the residual RMS (on real markers, whose residual
+//! never vanishes, this last one saves the iteration that would only find the step small).
+//!
 //! A solve that stops with some unknown at a bound and the markers not fitted to the tolerance
 //! is checked once more: if the Gauss-Newton step without bounds would lower the cost by more
 //! than [`BLOCKED_FRACTION`] of it, the bounds stop the fit, not its convergence (a minimum of
@@ -51,6 +56,9 @@ pub struct Settings<'a> {
     pub step_tolerance: f64,
     /// Converged when an undamped step would lower the cost by less than this fraction.
     pub decrease_tolerance: f64,
+    /// Converged after an undamped step that moved no marker by more than this fraction of
+    /// the residual RMS after it.
+    pub step_fraction: f64,
 }
 
 /// What a solve did.
@@ -180,9 +188,14 @@ impl GaussNewton {
         let mut outcome = Outcome::default();
         let mut mu = 0.0;
         let mut converged = self.residuals(obs, &mut outcome) <= settings.tolerance_m;
+        // JᵀJ of the current linearisation is built once (a rejected step keeps it).
+        let mut stale = true;
         while !converged && (outcome.iterations as usize) < settings.max_iterations {
             outcome.iterations += 1;
-            self.build_normal(obs, settings.free);
+            if stale {
+                self.build_normal(obs, settings.free);
+                stale = false;
+            }
             self.build_subproblem(obs, prior, settings, q, mu);
             let mut step = SVector::<f64, NQ>::zeros();
             let solved = self
@@ -209,15 +222,24 @@ impl GaussNewton {
             }
             let tiny = 1e-15 * (1.0 + self.current.cost);
             if solved && self.trial.cost <= self.current.cost + tiny {
+                // How far the step moved the markers (on the linearisation it was taken from).
+                let moved = if mu == 0.0 {
+                    self.marker_step(obs, &step)
+                } else {
+                    f64::INFINITY
+                };
                 std::mem::swap(&mut self.current, &mut self.trial);
                 *q = trial_q;
+                stale = true;
                 // A damped step is short by construction: only an undamped one tells.
                 let small = mu == 0.0 && step_norm <= settings.step_tolerance;
                 mu *= 0.1;
                 if mu < 1e-9 {
                     mu = 0.0;
                 }
-                converged = self.residuals(obs, &mut outcome) <= settings.tolerance_m || small;
+                converged = self.residuals(obs, &mut outcome) <= settings.tolerance_m
+                    || small
+                    || moved <= settings.step_fraction * outcome.residual_rms_m;
             } else {
                 // A step this small that does not lower the cost means we sit at the minimum.
                 if solved && mu == 0.0 && step_norm <= settings.step_tolerance {
@@ -275,6 +297,27 @@ impl GaussNewton {
         decrease > BLOCKED_FRACTION * self.current.cost
     }
 
+    /// The largest displacement |J_i δ| of a visible marker by the step δ, at the current
+    /// linearisation.
+    fn marker_step(&self, obs: &Observations, step: &SVector<f64, NQ>) -> f64 {
+        let mut max2 = 0.0f64;
+        for i in 0..obs.points.len() {
+            if !obs.visible[i] {
+                continue;
+            }
+            let mut d2 = 0.0;
+            for row in &self.current.jac[3 * i..3 * i + 3] {
+                let mut v = 0.0;
+                for k in 0..NQ {
+                    v += row[k] * step[k];
+                }
+                d2 += v * v;
+            }
+            max2 = max2.max(d2);
+        }
+        max2.sqrt()
+    }
+
     /// Distance model ↔ observed marker of each marker at the last linearisation [m] (also of
     /// markers not visible, whose observed position may be stale: read with `visible`).
     pub fn marker_residual(&self, obs: &Observations, i: usize) -> f64 {
@@ -304,28 +347,31 @@ impl GaussNewton {
         for row in acc.iter_mut() {
             row.fill(0.0);
         }
+        // Per marker: the free columns any of its three rows touches (its frame's ancestors),
+        // gathered once, and each entry of the triangle updated once for the three rows.
         let mut nz = [0usize; NQ];
-        let mut vals = [0.0; NQ];
+        let mut vals = [[0.0; NQ]; 3];
         for i in 0..obs.points.len() {
             if !obs.visible[i] {
                 continue;
             }
             let w = obs.weights[i];
-            for row in &self.current.jac[3 * i..3 * i + 3] {
-                let mut n = 0;
-                for c in 0..NQ {
-                    if free[c] && row[c] != 0.0 {
-                        nz[n] = c;
-                        vals[n] = row[c];
-                        n += 1;
-                    }
+            let [r0, r1, r2] = [0, 1, 2].map(|k| &self.current.jac[3 * i + k]);
+            let mut n = 0;
+            for c in 0..NQ {
+                if free[c] && (r0[c] != 0.0 || r1[c] != 0.0 || r2[c] != 0.0) {
+                    nz[n] = c;
+                    vals[0][n] = r0[c];
+                    vals[1][n] = r1[c];
+                    vals[2][n] = r2[c];
+                    n += 1;
                 }
-                for a in 0..n {
-                    let target = &mut acc[nz[a]];
-                    let va = w * vals[a];
-                    for b in 0..=a {
-                        target[nz[b]] += va * vals[b];
-                    }
+            }
+            for a in 0..n {
+                let target = &mut acc[nz[a]];
+                let (x, y, z) = (w * vals[0][a], w * vals[1][a], w * vals[2][a]);
+                for b in 0..=a {
+                    target[nz[b]] += x * vals[0][b] + y * vals[1][b] + z * vals[2][b];
                 }
             }
         }

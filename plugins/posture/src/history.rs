@@ -24,7 +24,7 @@ use nalgebra::{SMatrix, SVector};
 
 use bip_model::{NQ, Q};
 
-use crate::angles::{difference, wrap_q};
+use crate::angles::{difference, is_rotation, wrap, wrap_q};
 
 /// The ring buffer of recent fully observed postures.
 #[derive(Clone, Debug)]
@@ -141,10 +141,13 @@ impl History {
         c.max(0.0)
     }
 
-    /// `a − b` over the angle entries (zero elsewhere).
+    /// `a − b` over the angle entries (zero elsewhere; pelvis rotations wrapped).
     fn angle_difference(&self, a: &Q, b: &Q) -> SVector<f64, NQ> {
-        let d = difference(a, b);
-        SVector::from_fn(|i, _| if self.angles[i] { d[i] } else { 0.0 })
+        SVector::from_fn(|i, _| match (self.angles[i], is_rotation(i)) {
+            (false, _) => 0.0,
+            (true, false) => a[i] - b[i],
+            (true, true) => wrap(a[i] - b[i]),
+        })
     }
 
     /// Matches `prediction` against the history along the observed directions and writes into

@@ -9,7 +9,9 @@
 //! iterations, Rayleigh-Ritz, residual check). The full symmetric eigendecomposition runs on
 //! the first frame, after [`Observability::invalidate`] (a new occlusion pattern), when the fast
 //! path does not converge, and whenever some direction is unobserved (to span all of them).
-//! The rank counts singular values above `rank_tolerance · √trace(JᵀJ)` (√trace is within a
+//! Unknowns that no visible marker moves (an exactly zero row of JᵀJ) are split off first and
+//! reported unobserved along their own axes, so a lower-body recording (no trunk marker) keeps
+//! the fast path. The rank counts singular values above `rank_tolerance · √trace(JᵀJ)` (√trace is within a
 //! factor √n of σ_max).
 //!
 //! Between unobserved and well observed lie the *weakly observed* directions: a singular value
@@ -134,7 +136,58 @@ impl Observability {
 
     /// Analyses the symmetric normal matrix `jtj` (full or lower triangle) over the unknowns
     /// marked in `free`, with damping scale `lambda` [m per unit of q] (0: no damping).
+    ///
+    /// Unknowns that no visible marker moves at all (a zero row of JᵀJ: e.g. the trunk of a
+    /// lower-body recording) are unobserved along their own axis: they are split off like the
+    /// fixed ones, so that the rest can take the fast path, and added back as unobserved
+    /// directions (first in [`Observability::null_basis`]).
     pub fn analyse(
+        &mut self,
+        jtj: &SMatrix<f64, NQ, NQ>,
+        free: &[bool; NQ],
+        cfg: &SolverConfig,
+        lambda: f64,
+    ) -> Analysis {
+        let lower = |i: usize, j: usize| if j <= i { jtj[(i, j)] } else { jtj[(j, i)] };
+        let mut structural = [false; NQ];
+        let mut observed = *free;
+        for i in 0..NQ {
+            structural[i] = free[i] && (0..NQ).all(|j| !free[j] || lower(i, j) == 0.0);
+            observed[i] &= !structural[i];
+        }
+        let mut out = self.analyse_observed(jtj, &observed, cfg, lambda);
+        if structural.contains(&true) && jtj.iter().all(|v| v.is_finite()) {
+            self.add_structural(&structural, &mut out);
+        }
+        out
+    }
+
+    /// Adds the axes `structural` (unobserved, split off the analysis) to `out`, the projector
+    /// and the front of the null basis.
+    fn add_structural(&mut self, structural: &[bool; NQ], out: &mut Analysis) {
+        let z = structural.iter().filter(|s| **s).count();
+        let used = (out.null_directions + out.damped_directions) as usize;
+        for k in (0..used.min(NQ - z)).rev() {
+            let c = self.null_basis.column(k).into_owned();
+            self.null_basis.set_column(k + z, &c);
+        }
+        for (k, i) in (0..NQ).filter(|&i| structural[i]).enumerate() {
+            self.null_basis.column_mut(k).fill(0.0);
+            self.null_basis[(i, k)] = 1.0;
+            self.projector[(i, i)] += 1.0;
+            out.null_dofs |= 1 << i;
+        }
+        out.null_directions += z as u32;
+        out.unknowns += z as u32;
+        let mut smallest = [0.0; N_SINGULAR];
+        for k in z..N_SINGULAR {
+            smallest[k] = out.smallest_singular[k - z];
+        }
+        out.smallest_singular = smallest;
+    }
+
+    /// [`Observability::analyse`] over unknowns that some marker moves.
+    fn analyse_observed(
         &mut self,
         jtj: &SMatrix<f64, NQ, NQ>,
         free: &[bool; NQ],

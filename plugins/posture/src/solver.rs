@@ -33,8 +33,12 @@
 //!
 //! Real markers fail: a swapped or ghost marker stands out by its residual. After a fit, the
 //! marker whose residual exceeds `outlier_threshold_m` and three times the RMS of the others is
-//! dropped for the frame and the frame solved again (up to `max_outliers` times); markers are
-//! weighted by their set weight. A warm solve that still does not fit (not converged, or a
+//! dropped and the fit goes on from where it stands (up to `max_outliers` markers); a marker
+//! dropped on one frame starts the next one dropped and is taken back as soon as the solution
+//! without it lies within the threshold of it, so a persistent outlier costs no extra solve.
+//! Markers are weighted by their set weight. A warm fit that a joint limit stops with every
+//! residual within the threshold and their RMS within half of it is kept
+//! (`BOUND_BLOCKED`: the subject goes beyond BIP's range). A warm solve that still does not fit (not converged, or a
 //! residual above the threshold) is tried once more from the rigidly aligned standing posture
 //! and the better fit kept (`RESTARTED`); a frame that fits neither way is flagged and does not
 //! become the state the next frame is predicted from. The residual of each marker of the last
@@ -63,6 +67,14 @@ use crate::report::{Posture, PostureFlags, SolveReport};
 
 /// Time constant of the running estimate of the marker noise [s].
 pub const NOISE_TIME_S: f64 = 0.5;
+
+/// Whether a recorded marker position is a measurement: finite, and not exactly the lab origin.
+/// Some writers (Vicon's, e.g. `c3d.org/sample23/Vicon_analysis.c3d`) store a missing marker
+/// as (0, 0, 0) with a valid residual word instead of a negative one; a real marker is never at
+/// the origin to the last bit in all three coordinates.
+pub fn is_measured(p: &Point3<f64>) -> bool {
+    p.coords.iter().all(|v| v.is_finite()) && p.coords != nalgebra::Vector3::zeros()
+}
 
 /// Where the body dimensions stand.
 #[derive(Clone, Debug)]
@@ -99,6 +111,8 @@ pub struct Solver {
     residuals: Vec<f64>,
     /// Markers dropped as outliers on the last frame.
     dropped: Vec<bool>,
+    /// Markers of this frame kept dropped from the last one (until they fit again).
+    carried: Vec<bool>,
     gn: GaussNewton,
     /// Model workspace of the cold-start alignment.
     cold_data: Data,
@@ -119,8 +133,10 @@ pub struct Solver {
     history: History,
     /// Whether the prior's target of this frame came from the history.
     matched: bool,
-    /// Target of the prior on this frame.
+    /// Target of the prior on this frame, and the prediction it was made for (`None` after
+    /// the prior changed).
     target: Q,
+    target_of: Option<Q>,
     predictor: Predictor,
     dims_value: [f64; 4],
     dims: Dims,
@@ -191,6 +207,7 @@ impl Solver {
             weights,
             residuals: vec![f64::NAN; n],
             dropped: vec![false; n],
+            carried: vec![false; n],
             observability: Observability::new(),
             prior: SMatrix::zeros(),
             prior_directions: 0,
@@ -198,6 +215,7 @@ impl Solver {
             noise: None,
             anchor: None,
             target: [0.0; NQ],
+            target_of: None,
             predictor: Predictor::new(),
             dims_value: NOMINAL_DIMS,
             dims,
@@ -288,6 +306,7 @@ impl Solver {
         self.anchor = None;
         self.history.clear();
         self.last_visible.fill(false);
+        self.dropped.fill(false);
     }
 
     /// Solves the posture of one frame. Never fails and never returns NaN: problems are in
@@ -347,24 +366,78 @@ impl Solver {
             return Posture { q: pred, report };
         }
 
-        let mut q = pred;
-        let (mut outcome, mut analysis) = self.solve_visible(&pred, &free, cold, lambda, &mut q);
+        // A marker dropped as an outlier on the last frame starts this one dropped (a swapped,
+        // ghost or badly placed marker usually stays so for a while) and is taken back once the
+        // solution without it fits it again: no solve is spent rediscovering it every frame.
         let mut outliers = 0u32;
-        self.dropped.fill(false);
-        while (outliers as usize) < self.cfg.max_outliers
-            && n_visible - (outliers as usize) > self.cfg.min_markers
-        {
-            let Some(worst) = self.outlier() else { break };
-            self.visible[worst] = false;
-            self.dropped[worst] = true;
-            outliers += 1;
-            q = pred;
+        for i in 0..self.points.len() {
+            let keep_dropped = !cold
+                && self.dropped[i]
+                && self.visible[i]
+                && n_visible - (outliers as usize) > self.cfg.min_markers;
+            self.dropped[i] = keep_dropped;
+            self.carried[i] = keep_dropped;
+            if keep_dropped {
+                self.visible[i] = false;
+                outliers += 1;
+            }
+        }
+        if cold || self.visible != self.last_visible {
+            self.analyse_at(&pred, &free, lambda);
+        }
+        let mut q = pred;
+        let mut outcome = self.fit(&pred, &free, &mut q);
+        // Outliers: a marker whose residual stands out is dropped, one kept dropped that now
+        // fits is taken back, and the fit goes on from where it is (a few iterations); the
+        // observability analysis comes once, at the end.
+        let mut changes = 0usize;
+        while changes < 2 * self.cfg.max_outliers.max(1) {
+            let back = (0..self.points.len()).find(|&i| self.carried[i] && self.fits_again(i));
+            let change = match back {
+                Some(i) => {
+                    self.visible[i] = true;
+                    self.dropped[i] = false;
+                    self.carried[i] = false;
+                    outliers -= 1;
+                    true
+                }
+                None if (outliers as usize) < self.cfg.max_outliers
+                    && n_visible - (outliers as usize) > self.cfg.min_markers =>
+                {
+                    match self.outlier() {
+                        Some(worst) => {
+                            self.visible[worst] = false;
+                            self.dropped[worst] = true;
+                            outliers += 1;
+                            true
+                        }
+                        None => false,
+                    }
+                }
+                None => false,
+            };
+            if !change {
+                break;
+            }
+            changes += 1;
             let first = outcome.iterations;
-            (outcome, analysis) = self.solve_visible(&pred, &free, true, lambda, &mut q);
+            outcome = self.fit(&pred, &free, &mut q);
             outcome.iterations += first;
         }
+        let (mut outcome, mut analysis) = self.settle(&pred, &free, lambda, &pred, &mut q, outcome);
         if outliers > 0 {
             flags.insert(PostureFlags::OUTLIERS_DROPPED);
+        }
+        if !cold
+            && outcome.bound_blocked
+            && outcome.residual_max_m <= self.cfg.outlier_threshold_m
+            && outcome.residual_rms_m <= 0.5 * self.cfg.outlier_threshold_m
+        {
+            // Warm, fitted (every residual within the outlier threshold, their RMS within half
+            // of it), and a joint limit stops the fit: the subject goes beyond BIP's range (a
+            // human knee or ankle past the robot's), not a wrong minimum (those come from cold
+            // starts). Kept, and flagged BOUND_BLOCKED.
+            outcome.converged = true;
         }
         if !cold && !self.fits(&outcome) {
             // Try once from scratch: standing, placed rigidly onto the markers.
@@ -437,45 +510,60 @@ impl Solver {
         Posture { q, report }
     }
 
-    /// Fits `q` (starting at `start`) to the visible markers: the observability analysis and
-    /// prior before (when `reanalyse`, or the occlusion pattern changed) and after, solving
-    /// again when the solution sees other unobserved directions than the start did.
+    /// Fits `q` (from its value, on `pred`'s prior target) to the visible markers: the
+    /// observability analysis and prior before (when `reanalyse`: a cold start, a restart or a
+    /// new occlusion pattern can change what is observed) and after ([`Solver::settle`]).
     fn solve_visible(
         &mut self,
-        start: &Q,
+        pred: &Q,
         free: &[bool; NQ],
         reanalyse: bool,
         lambda: f64,
         q: &mut Q,
     ) -> (Outcome, Analysis) {
-        // A new occlusion pattern (or a cold start) can change what is observed: analyse at the
-        // start before solving so the prior is there from the first iteration.
-        if reanalyse || self.visible != self.last_visible {
-            self.observability.invalidate();
-            let obs = Observations {
-                points: &self.points,
-                positions: &self.positions,
-                visible: &self.visible,
-                weights: &self.weights,
-            };
-            let normal = self.gn.normal_matrix_at(&self.model, start, &obs, free);
-            let a = self.observability.analyse(normal, free, &self.cfg, lambda);
-            self.set_prior(&a, lambda);
+        let start = *q;
+        if reanalyse {
+            self.analyse_at(&start, free, lambda);
         }
-        self.last_visible.copy_from_slice(&self.visible);
+        let outcome = self.fit(pred, free, q);
+        self.settle(pred, free, lambda, &start, q, outcome)
+    }
 
-        *q = *start;
-        let mut outcome = self.fit(start, free, q);
+    /// The observability analysis at `q`, from scratch, and its prior.
+    fn analyse_at(&mut self, q: &Q, free: &[bool; NQ], lambda: f64) {
+        self.observability.invalidate();
+        let obs = Observations {
+            points: &self.points,
+            positions: &self.positions,
+            visible: &self.visible,
+            weights: &self.weights,
+        };
+        let normal = self.gn.normal_matrix_at(&self.model, q, &obs, free);
+        let a = self.observability.analyse(normal, free, &self.cfg, lambda);
+        self.set_prior(&a, lambda);
+    }
+
+    /// After a fit (`outcome`, from `start` to `q`): the observability analysis of the
+    /// solution and the prior of the next solves; solves again from `start` when the solution
+    /// sees other unobserved directions than the start did.
+    fn settle(
+        &mut self,
+        pred: &Q,
+        free: &[bool; NQ],
+        lambda: f64,
+        start: &Q,
+        q: &mut Q,
+        mut outcome: Outcome,
+    ) -> (Outcome, Analysis) {
+        self.last_visible.copy_from_slice(&self.visible);
         let mut analysis =
             self.observability
                 .analyse(self.gn.normal_matrix(), free, &self.cfg, lambda);
         if analysis.null_directions != self.prior_directions {
-            // What the solution sees differs from what the start saw: solve again with the
-            // prior of the solution.
             self.set_prior(&analysis, lambda);
             let first = outcome.iterations;
             *q = *start;
-            outcome = self.fit(start, free, q);
+            outcome = self.fit(pred, free, q);
             outcome.iterations += first;
             analysis = self
                 .observability
@@ -488,6 +576,19 @@ impl Solver {
     /// Whether a solve fits: converged, every residual within the outlier threshold.
     fn fits(&self, o: &Outcome) -> bool {
         o.converged && o.residual_max_m <= self.cfg.outlier_threshold_m
+    }
+
+    /// Whether marker `i`, kept dropped from the last frame, lies within the outlier threshold
+    /// of the solution found without it (an absolute test only: a marker just above it stays
+    /// out rather than flipping in and out from frame to frame).
+    fn fits_again(&self, i: usize) -> bool {
+        let obs = Observations {
+            points: &self.points,
+            positions: &self.positions,
+            visible: &self.visible,
+            weights: &self.weights,
+        };
+        self.gn.marker_residual(&obs, i) <= self.cfg.outlier_threshold_m
     }
 
     /// The visible marker whose residual (at the last linearisation) exceeds the outlier
@@ -565,18 +666,19 @@ impl Solver {
         }
     }
 
-    /// Copies the visible, finite markers of `frame` into the set-ordered buffers.
+    /// Copies the visible, measured markers of `frame` ([`is_measured`]) into the set-ordered
+    /// buffers.
     fn gather(&mut self, frame: &MarkerFrame, flags: &mut PostureFlags) -> usize {
         let mut n = 0;
         for i in 0..self.points.len() {
             let p = self.frame_index[i].and_then(|k| frame.markers.get(k).copied().flatten());
             self.visible[i] = false;
             if let Some(p) = p {
-                if p.coords.iter().all(|v| v.is_finite()) {
+                if is_measured(&p) {
                     self.positions[i] = p;
                     self.visible[i] = true;
                     n += 1;
-                } else {
+                } else if !p.coords.iter().all(|v| v.is_finite()) {
                     flags.insert(PostureFlags::NON_FINITE_INPUT);
                 }
             }
@@ -588,6 +690,7 @@ impl Solver {
     /// directions get `prior_weight`, or the damping of a direction of zero singular value
     /// (λ²) when that is larger, the weakly observed ones their damping.
     fn set_prior(&mut self, a: &Analysis, lambda: f64) {
+        self.target_of = None;
         self.prior_directions = a.null_directions;
         self.damped_directions = a.damped_directions;
         if a.null_directions + a.damped_directions > 0 {
@@ -618,18 +721,11 @@ impl Solver {
         });
     }
 
-    fn fit(&mut self, pred: &Q, free: &[bool; NQ], q: &mut Q) -> Outcome {
-        let obs = Observations {
-            points: &self.points,
-            positions: &self.positions,
-            visible: &self.visible,
-            weights: &self.weights,
-        };
-        // The prediction moved along the unobserved directions toward the matched past
-        // posture; without a match, translations and dimensions follow the prediction and
-        // angles the anchor.
+    /// The prior's target for prediction `pred` with `held` directions held (unobserved and
+    /// damped): `pred` moved along them toward the motion matched posture, or toward the anchor
+    /// along the unobserved ones.
+    fn prior_target(&mut self, pred: &Q, held: usize) {
         self.target = *pred;
-        let held = (self.prior_directions + self.damped_directions) as usize;
         self.matched = held > 0
             && self
                 .history
@@ -657,6 +753,21 @@ impl Solver {
             }
             wrap_q(&mut self.target);
         }
+    }
+
+    fn fit(&mut self, pred: &Q, free: &[bool; NQ], q: &mut Q) -> Outcome {
+        // The prior's target, once per prediction and prior (the fits of one frame share it).
+        let held = (self.prior_directions + self.damped_directions) as usize;
+        if self.target_of != Some(*pred) {
+            self.target_of = Some(*pred);
+            self.prior_target(pred, held);
+        }
+        let obs = Observations {
+            points: &self.points,
+            positions: &self.positions,
+            visible: &self.visible,
+            weights: &self.weights,
+        };
         let prior = Prior {
             weight: &self.prior,
             target: &self.target,
@@ -668,6 +779,7 @@ impl Solver {
             tolerance_m: self.cfg.tolerance_m,
             step_tolerance: self.cfg.step_tolerance,
             decrease_tolerance: self.cfg.decrease_tolerance,
+            step_fraction: self.cfg.step_fraction,
         };
         let prior = (held > 0).then_some(&prior);
         let outcome = self.gn.solve(&self.model, &obs, prior, &settings, q);

@@ -22,7 +22,7 @@ use crate::calibration::{
     Calibration, DIMS_PRIOR, Problem, RESIDUAL_SD_M, Window, calibrate, user_markers,
 };
 use crate::config::{DimensionMode, SolverConfig, SolverError};
-use crate::solver::Solver;
+use crate::solver::{Solver, is_measured};
 
 /// Width of the moving average that jitter is measured about [s].
 pub const JITTER_WINDOW_S: f64 = 0.1;
@@ -223,7 +223,7 @@ pub fn calibrate_frames(
         let f = &frames[candidates[c].0];
         for i in 0..n {
             let p = index[i].and_then(|k| f.markers.get(k).copied().flatten());
-            visible[i] = p.is_some_and(|p| p.coords.iter().all(|v| v.is_finite()));
+            visible[i] = p.is_some_and(|p| is_measured(&p));
             if let Some(p) = p.filter(|_| visible[i]) {
                 positions[i] = p;
             }
@@ -274,7 +274,7 @@ pub fn marker_noise(
             let mut runs: Vec<Vec<Point3<f64>>> = vec![Vec::new()];
             for f in frames {
                 match f.markers.get(k).copied().flatten() {
-                    Some(p) if p.coords.iter().all(|v| v.is_finite()) => {
+                    Some(p) if is_measured(&p) => {
                         runs.last_mut().map(|r| r.push(p));
                     }
                     _ => {

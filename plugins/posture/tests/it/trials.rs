@@ -1,6 +1,6 @@
 //! Real trials (issue 8 §6, §7): OpenSim's gait2354 subject01 calibrated on its static trial and
 //! solved on its walk, compared with OpenSim's own IK of the same walk; opensim-core's walking2
-//! with the joint-centres set. Needs the shared data (`bip_testkit::shared_data`); skipped on a
+//! with the joint-centres set; neither allocates per frame. Needs the shared data (`bip_testkit::shared_data`); skipped on a
 //! machine without it, a failure under `BIPMIRROR_STRICT=1`.
 
 use std::path::Path;
@@ -9,6 +9,7 @@ use bip_capture::files::{self, ReadOptions, Recording};
 use bip_model::{MarkerSet, Model};
 use bip_posture::clinical::{clinical_angles, clinical_index};
 use bip_posture::{Posture, PostureFlags, Solver, SolverConfig, calibrate_frames};
+use bip_testkit::alloc::allocations;
 
 fn read(path: &Path) -> Recording {
     files::read(path, &ReadOptions::default()).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -60,7 +61,19 @@ fn solve_trial(set: &MarkerSet, calib: &Recording, trial: &Recording) -> (Solver
     assert!(c.trusted(), "calibration warnings: {:?}", c.warnings);
     let mut solver = Solver::new(model, set.clone(), cfg);
     solver.apply_calibration(c);
-    let postures = trial.frames.iter().map(|f| solver.solve(f)).collect();
+    // After a few frames (the label map, the first analyses) the solve allocates nothing,
+    // outliers, restarts and held frames included.
+    let warm_up = 10.min(trial.frames.len());
+    let mut postures = Vec::with_capacity(trial.frames.len());
+    for f in &trial.frames[..warm_up] {
+        postures.push(solver.solve(f));
+    }
+    let before = allocations();
+    for f in &trial.frames[warm_up..] {
+        postures.push(solver.solve(f));
+    }
+    let during = allocations() - before;
+    assert_eq!(during, 0, "{during} allocations while solving the trial");
     (solver, postures)
 }
 
@@ -162,24 +175,30 @@ fn walking2_joint_centres_tracks_without_divergence() {
                 || p.report.flags.contains(PostureFlags::HELD_PREDICTION)
         };
         if k > 0 && !unobserved(p) && !unobserved(&postures[k - 1]) {
-            // Continuity: few knee steps above 5 degrees, none above 20, between frames that see
-            // every direction
-            // (an unobserved knee held by the prior jumps when its markers appear; where the
-            // lab's joint centres appear, frame 423, the knee steps by about 5 degrees from the
-            // cluster-based to the centre-based angle).
+            // Continuity between frames that see every direction (an unobserved knee held by
+            // the prior jumps when its markers appear): no knee step above 4 degrees but one,
+            // under 6, where the lab's virtual joint centres appear (frame 423: 15 markers
+            // more, the knee goes from the cluster-based to the centre-based angle).
             let c0 = clinical_angles(&postures[k - 1].q);
             let c1 = clinical_angles(&p.q);
-            let i = clinical_index("knee_flexion_r").unwrap();
-            let step = (c1[i] - c0[i]).abs().to_degrees();
-            if step > 5.0 {
-                steps.push((k, step));
+            for name in ["knee_flexion_r", "knee_flexion_l"] {
+                let i = clinical_index(name).unwrap();
+                let step = (c1[i] - c0[i]).abs().to_degrees();
+                if step > 4.0 {
+                    steps.push((k, name, step));
+                }
             }
         }
     }
     assert!(
-        steps.len() <= 3 && steps.iter().all(|s| s.1 < 20.0),
-        "knee steps (frame, degrees): {steps:?}"
+        steps.len() <= 1 && steps.iter().all(|s| s.2 < 6.0),
+        "knee steps (frame, angle, degrees): {steps:?}"
     );
+    let restarted = postures
+        .iter()
+        .filter(|p| p.report.flags.contains(PostureFlags::RESTARTED))
+        .count();
+    assert!(restarted <= 100, "{restarted} frames restarted");
     assert!(worst_max < 0.08, "largest residual {worst_max} m");
     assert!(worst_rms < 0.04, "largest frame RMS {worst_rms} m");
     let rms = (sum2 / n.max(1) as f64).sqrt();
