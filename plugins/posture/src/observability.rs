@@ -180,9 +180,8 @@ impl Observability {
         out.null_directions += z as u32;
         out.unknowns += z as u32;
         let mut smallest = [0.0; N_SINGULAR];
-        for k in z..N_SINGULAR {
-            smallest[k] = out.smallest_singular[k - z];
-        }
+        let z = z.min(N_SINGULAR);
+        smallest[z..].copy_from_slice(&out.smallest_singular[..N_SINGULAR - z]);
         out.smallest_singular = smallest;
     }
 
@@ -400,6 +399,35 @@ mod tests {
             (a.rank, a.unknowns, a.null_directions, a.null_dofs),
             (23, 24, 1, 0b110)
         );
+    }
+
+    #[test]
+    fn an_unknown_no_marker_moves_is_split_off_and_the_fast_path_kept() {
+        let cfg = SolverConfig::default();
+        let all = [true; NQ];
+        let m = SMatrix::<f64, NQ, NQ>::from_fn(|i, j| ((i * 5 + j * 11) as f64 * 0.29).cos());
+        let mut jtj = m.transpose() * m + SMatrix::identity() * 1e-2;
+        for k in 0..NQ {
+            jtj[(14, k)] = 0.0;
+            jtj[(k, 14)] = 0.0;
+        }
+        let mut obs = Observability::new();
+        for pass in 0..3 {
+            let a = obs.analyse(&jtj, &all, &cfg, 0.0);
+            assert_eq!(
+                (a.rank, a.unknowns, a.null_directions),
+                (24, 25, 1),
+                "{pass}"
+            );
+            assert_eq!(a.null_dofs, 1 << 14);
+            assert_eq!(a.smallest_singular[0], 0.0);
+            assert!(a.smallest_singular[1] > 0.0);
+            assert!((obs.projector()[(14, 14)] - 1.0).abs() < 1e-12);
+            assert!((obs.projector().trace() - 1.0).abs() < 1e-9);
+            assert!((obs.null_basis()[(14, 0)] - 1.0).abs() < 1e-12);
+            // After the first (full) analysis the warm start holds: the fast path.
+            assert!(obs.basis_valid);
+        }
     }
 
     #[test]
