@@ -11,13 +11,15 @@ use std::time::Instant;
 use bip_dynamics::ground::Ground;
 use bip_dynamics::series::DEFAULT_CUTOFF_HZ;
 use bip_dynamics::sim::{
-    Assist, EventKind, Reference, RunMetrics, RunSummary, SimConfig, SimState, Simulation,
+    Assist, AssistGains, EventKind, Reference, RunMetrics, RunSummary, SimConfig, SimState,
+    Simulation,
 };
 use bip_model::{Model, NQ};
 use bip_posture::study::output::{Chart, Series, Style};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{CliResult, report};
+use crate::pipeline::simulation::GainsPreset;
 
 #[derive(clap::Args)]
 pub struct SimulateArgs {
@@ -44,6 +46,24 @@ pub struct SimulateArgs {
     /// No rotor inertias (armature): a human-like body instead of BIP's geared joints.
     #[arg(long)]
     pub no_armature: bool,
+    /// Joint PD gains.
+    #[arg(long, value_enum, default_value_t = GainsPreset::Default)]
+    pub gains: GainsPreset,
+    /// Largest force of the assist [N].
+    #[arg(long, value_name = "N", default_value_t = AssistGains::default().force_max)]
+    pub assist_force_max: f64,
+    /// Largest moment of the assist [N·m].
+    #[arg(long, value_name = "NM", default_value_t = AssistGains::default().moment_max)]
+    pub assist_moment_max: f64,
+    /// Factor on the assist's stiffness and damping (translation and rotation).
+    #[arg(long, value_name = "X", default_value_t = 1.0)]
+    pub assist_stiffness: f64,
+    /// Rapier substeps per step (each recomputes the multibody's mass matrix).
+    #[arg(long, value_name = "N", default_value_t = SimConfig::default().substeps)]
+    pub substeps: usize,
+    /// Rapier PGS iterations per substep.
+    #[arg(long, value_name = "N", default_value_t = SimConfig::default().pgs_iterations)]
+    pub pgs_iterations: usize,
     /// A snapshot of the physics every N steps (0: none), as the window's timeline would keep.
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub snapshot_every: usize,
@@ -94,6 +114,10 @@ pub fn run(a: SimulateArgs) -> CliResult {
         },
         mu: a.mu,
         armature: !a.no_armature,
+        gains: a.gains.gains(),
+        assist_gains: assist_gains(&a)?,
+        substeps: a.substeps,
+        pgs_iterations: a.pgs_iterations,
         snapshot_every: a.snapshot_every,
         ..SimConfig::default()
     };
@@ -113,6 +137,27 @@ pub fn run(a: SimulateArgs) -> CliResult {
         print_summary(&run, &json);
     }
     Ok(())
+}
+
+/// The assist's gains with the bounds and stiffness factor asked for.
+fn assist_gains(a: &SimulateArgs) -> Result<AssistGains, String> {
+    let positive = |name: &str, v: f64| {
+        if v > 0.0 && v.is_finite() {
+            Ok(v)
+        } else {
+            Err(format!("--{name} must be a positive number, got {v}"))
+        }
+    };
+    let g = AssistGains::default();
+    let x = positive("assist-stiffness", a.assist_stiffness)?;
+    Ok(AssistGains {
+        kp: g.kp * x,
+        kd: g.kd * x,
+        kr: g.kr * x,
+        dr: g.dr * x,
+        force_max: positive("assist-force-max", a.assist_force_max)?,
+        moment_max: positive("assist-moment-max", a.assist_moment_max)?,
+    })
 }
 
 /// A posture CSV (its header names `q1` … `q25`) or a recording to solve first.

@@ -1,7 +1,10 @@
 //! Dynamics figures (docs/performance.md, "Dynamics: inverse" and "Dynamics: simulation"): RNEA,
 //! the mass matrix, forward dynamics, one frame of `dynamics inverse` (RNEA + contacts +
 //! residual), the contact problem by our NNLS against clarabel (the workspace's interior-point QP
-//! solver), and one 1 ms step of the rapier simulation tracking a squat.
+//! solver), one 1 ms step of the rapier simulation tracking a squat, and a seek in an hour of
+//! simulated track (the sample shown at a time). RNEA, the inverse frame and the simulation step
+//! are also timed in the thread's CPU time ("… (thread CPU)"), which other processes sharing the
+//! cores disturb far less than the wall clock.
 //!
 //! `cargo bench -p bip_dynamics --no-default-features --bench dynamics`
 
@@ -11,12 +14,18 @@ use bip_dynamics::InverseDynamics;
 use bip_dynamics::contact::{ContactConfig, ContactSolver, FrameDynamics, N_EDGES};
 use bip_dynamics::nnls::Nnls;
 use bip_dynamics::rnea::NV;
-use bip_dynamics::sim::{Assist, Reference, SimConfig, Simulation};
+use bip_dynamics::sim::{Assist, SimConfig, Simulation};
+use bip_dynamics::track::{SAMPLE_INTERVAL_S, SimTrack, TrackSample};
 use bip_model::{Model, Q, standing};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT};
-use criterion::{Criterion, criterion_group, criterion_main};
+use cpu_time::ThreadTime;
+use criterion::{Bencher, Criterion, criterion_group, criterion_main};
 use nalgebra::SMatrix;
+
+/// The squat of the integration tests.
+#[path = "../tests/it/motion.rs"]
+mod motion;
 
 /// A walking-like state: knees and hips bent, joints moving, the pelvis accelerating.
 fn state() -> (Q, [f64; NV], [f64; NV]) {
@@ -41,25 +50,15 @@ fn double_support() -> (Q, [f64; NV], [f64; NV]) {
     (standing(), [0.0; NV], qdd)
 }
 
-/// A slow squat on flat feet (ankles, knees, hips; the pelvis lowered so the soles stay put),
-/// 100 Hz for 60 s: double support, every corner touching, the assist active.
-fn squat() -> Reference {
-    let n = 6001;
-    let (mut time, mut postures) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    for k in 0..n {
-        let t = k as f64 / 100.0;
-        let a = 0.25 * (1.0 - (std::f64::consts::TAU * t / 2.0).cos());
-        let mut q = standing();
-        for (ankle, knee, hip) in [(1, 2, 3), (5, 6, 7)] {
-            q[ankle] = -a;
-            q[knee] = 2.0 * a;
-            q[hip] = -a;
+/// Times `f` in the thread's CPU time.
+fn thread_cpu<R>(b: &mut Bencher, mut f: impl FnMut() -> R) {
+    b.iter_custom(|iters| {
+        let start = ThreadTime::now();
+        for _ in 0..iters {
+            black_box(f());
         }
-        q[16] = 2.0 * 0.41 * (a.cos() - 1.0);
-        time.push(t);
-        postures.push(q);
-    }
-    Reference::new(time, postures).expect("a valid reference")
+        start.elapsed()
+    })
 }
 
 fn bench_simulation(c: &mut Criterion) {
@@ -72,10 +71,48 @@ fn bench_simulation(c: &mut Criterion) {
             snapshot_every: 0,
             ..SimConfig::default()
         };
-        let mut sim = Simulation::new(Model::bip2000(), squat(), config).expect("simulable");
+        let mut sim = Simulation::new(Model::bip2000(), motion::squat(0.5, 2.0, 60.0), config)
+            .expect("simulable");
         sim.step_to(0.5);
         c.bench_function(name, |b| b.iter(|| black_box(sim.step().tau[2])));
+        c.bench_function(&format!("{name} (thread CPU)"), |b| {
+            thread_cpu(b, || sim.step().tau[2])
+        });
     }
+}
+
+/// An hour of track (720 000 samples, as the simulation thread keeps them) and the lookup of the
+/// sample at a time anywhere in it: what the window does to show a seek.
+fn bench_track(c: &mut Criterion) {
+    let mut sim = Simulation::new(
+        Model::bip2000(),
+        motion::squat(0.5, 2.0, 2.0),
+        SimConfig::default(),
+    )
+    .expect("simulable");
+    sim.step_to(0.01);
+    let reference = sim.reference().sample(sim.time()).q;
+    let one = TrackSample::new(sim.state(), sim.reference_dynamics(), &reference);
+    let mut track = SimTrack::new();
+    let n = (3600.0 / SAMPLE_INTERVAL_S) as usize;
+    for i in 0..=n {
+        track.push(TrackSample {
+            time: i as f64 * SAMPLE_INTERVAL_S,
+            ..one
+        });
+    }
+    eprintln!(
+        "track of an hour: {} samples, {:.1} MB",
+        track.len(),
+        track.heap_bytes() as f64 / 1e6
+    );
+    let mut t = 0.0;
+    c.bench_function("track: the sample at a time in an hour (seek)", |b| {
+        b.iter(|| {
+            t = (t + 1234.567) % 3600.0;
+            black_box(track.at(black_box(t)).map(|s| s.q[0]))
+        })
+    });
 }
 
 fn bench(c: &mut Criterion) {
@@ -85,6 +122,17 @@ fn bench(c: &mut Criterion) {
     let mut tau = [0.0; NV];
     c.bench_function("rnea (21 DOF)", |b| {
         b.iter(|| {
+            id.rnea(
+                &model,
+                black_box(&q),
+                black_box(&qd),
+                black_box(&qdd),
+                &mut tau,
+            )
+        })
+    });
+    c.bench_function("rnea (21 DOF) (thread CPU)", |b| {
+        thread_cpu(b, || {
             id.rnea(
                 &model,
                 black_box(&q),
@@ -145,6 +193,18 @@ fn bench(c: &mut Criterion) {
         },
     );
 
+    c.bench_function("inverse frame, double support (thread CPU)", |b| {
+        thread_cpu(b, || {
+            solver.solve(
+                &model,
+                black_box(&q2),
+                black_box(&qd2),
+                black_box(&qdd2),
+                &mut out,
+            )
+        })
+    });
+
     // The same contact problem (32 edges, all touching) by NNLS and by clarabel.
     solver.solve(&model, &q2, &qd2, &qdd2, &mut out);
     let problem = solver.last_problem().clone();
@@ -204,5 +264,5 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench, bench_simulation);
+criterion_group!(benches, bench, bench_simulation, bench_track);
 criterion_main!(benches);

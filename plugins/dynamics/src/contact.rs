@@ -258,7 +258,7 @@ impl ContactSolver {
         let mut tau = [0.0; NV];
         self.id.rnea(model, q, qd, qdd, &mut tau);
         let (wf, wm) = self.id.base_wrench();
-        let origin = self.id.data().frame_origin(self.id.base_frame());
+        let origin = self.id.frame_origin(self.id.base_frame());
         let p = &mut self.problem;
         p.wrench = [wf.x, wf.y, wf.z, wm.x, wm.y, wm.z];
 
@@ -269,7 +269,7 @@ impl ContactSolver {
         let [gx, gz] = self.cfg.ground_velocity;
         let ground_velocity = Vector3::new(gx, 0.0, gz);
         for (k, c) in self.corners.iter().enumerate() {
-            let pos = model.point_position(self.id.data(), q, c).coords;
+            let pos = self.id.point_position(q, c);
             let v = self.id.point_velocity(c.frame, &pos) - ground_velocity;
             points[k] = pos;
             touching[k] =

@@ -1,4 +1,4 @@
-//! Zero-phase low-pass filtering and differentiation of uniformly sampled signals.
+//! Low-pass filtering and differentiation: zero-phase for recordings, causal for live streams.
 //!
 //! The filter is a 4th-order Butterworth low-pass (two second-order sections, bilinear transform
 //! with the cutoff pre-warped) run forward and then backward, so it has no phase lag and its
@@ -11,6 +11,12 @@
 //! out before the first real sample: at 600 Hz and 6 Hz SciPy's 15 samples are 25 ms, a third of
 //! one time constant, and bend the velocities of the first 0.2 s. Derivatives are central differences (second order),
 //! one-sided second-order differences at the two ends.
+//!
+//! Live streams cannot look ahead: [`CausalFilter`] is a 2nd-order Butterworth low-pass written as
+//! a state-variable filter (`ẍ = ωc² (u − x) − √2 ωc ẋ`), stepped by the trapezoidal rule from
+//! sample to sample (any spacing), so it gives the filtered signal *and* its exact first and
+//! second derivatives without differencing noise twice. Its delay is the group delay at low
+//! frequency, `√2 / ωc` (37.5 ms at 6 Hz).
 
 /// Order of the Butterworth filter.
 pub const ORDER: usize = 4;
@@ -120,6 +126,77 @@ impl Butterworth {
     }
 }
 
+/// A causal 2nd-order Butterworth low-pass of `N` signals with their derivatives (module
+/// documentation). No allocation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CausalFilter<const N: usize> {
+    /// Cutoff [rad/s].
+    omega: f64,
+    /// Time, input, output and its rate at the last sample.
+    last: Option<(f64, [f64; N], [f64; N], [f64; N])>,
+}
+
+impl<const N: usize> CausalFilter<N> {
+    /// A filter with cutoff `cutoff_hz`; the first sample passes unchanged, at rest.
+    pub fn new(cutoff_hz: f64) -> Result<Self, FilterError> {
+        if !(cutoff_hz > 0.0 && cutoff_hz.is_finite()) {
+            return Err(FilterError::BadCutoff {
+                cutoff_hz,
+                rate_hz: f64::INFINITY,
+            });
+        }
+        Ok(Self {
+            omega: std::f64::consts::TAU * cutoff_hz,
+            last: None,
+        })
+    }
+
+    /// The delay of slow motions through the filter [s] (`√2 / ωc`).
+    pub fn delay_s(&self) -> f64 {
+        std::f64::consts::SQRT_2 / self.omega
+    }
+
+    /// Forgets the past: the next sample starts the filter again.
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+
+    /// The sample `u` at `time` [s] (after the previous one): the filtered value `x`, its rate
+    /// `v` and its acceleration `a`. A time that does not increase restarts the filter.
+    pub fn push(
+        &mut self,
+        time: f64,
+        u: &[f64; N],
+        x: &mut [f64; N],
+        v: &mut [f64; N],
+        a: &mut [f64; N],
+    ) {
+        let w = self.omega;
+        let zeta = std::f64::consts::FRAC_1_SQRT_2;
+        match &self.last {
+            Some((t0, u0, x0, v0)) if time > *t0 => {
+                // (I − hA/2) s⁺ = (I + hA/2) s + h B (u + u⁺)/2, A = [0 1; −ω² −2ζω], B = [0; ω²].
+                let h = time - t0;
+                let (hw2, hzw) = (h * w * w, h * zeta * w);
+                let det = 1.0 + hzw + 0.25 * h * hw2;
+                for i in 0..N {
+                    let r0 = x0[i] + 0.5 * h * v0[i];
+                    let r1 = -0.5 * hw2 * x0[i] + (1.0 - hzw) * v0[i] + 0.5 * hw2 * (u0[i] + u[i]);
+                    x[i] = ((1.0 + hzw) * r0 + 0.5 * h * r1) / det;
+                    v[i] = (r1 - 0.5 * hw2 * r0) / det;
+                    a[i] = w * w * (u[i] - x[i]) - 2.0 * zeta * w * v[i];
+                }
+            }
+            _ => {
+                x.copy_from_slice(u);
+                v.fill(0.0);
+                a.fill(0.0);
+            }
+        }
+        self.last = Some((time, *u, *x, *v));
+    }
+}
+
 /// First and second derivatives of `x` sampled every `dt`: central differences inside,
 /// second-order one-sided differences at the ends (`v`, `a` as long as `x`). With two samples
 /// the velocity is their slope and the acceleration zero; with one, both are zero.
@@ -205,6 +282,53 @@ mod tests {
         assert!(Butterworth::new(50.0, 100.0).is_err());
         assert!(Butterworth::new(0.0, 100.0).is_err());
         assert!(Butterworth::new(f64::NAN, 100.0).is_err());
+    }
+
+    #[test]
+    fn causal_filter_follows_slow_motion_with_its_delay_and_stops_noise() {
+        let (fs, fc) = (200.0, 6.0);
+        let mut f = CausalFilter::<2>::new(fc).unwrap();
+        let delay = f.delay_s();
+        assert!((delay - 0.0375).abs() < 1e-4);
+        let (mut x, mut v, mut a) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        let hz = 0.5; // a slow motion, and noise at 50 Hz on the second signal
+        let (mut err, mut err_v, mut noise) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..4000 {
+            let t = k as f64 / fs;
+            let wt = std::f64::consts::TAU * hz;
+            let u = [
+                (wt * t).sin(),
+                0.01 * (std::f64::consts::TAU * 50.0 * t).sin(),
+            ];
+            f.push(t, &u, &mut x, &mut v, &mut a);
+            if t > 2.0 {
+                err = err.max((x[0] - (wt * (t - delay)).sin()).abs());
+                err_v = err_v.max((v[0] - wt * (wt * (t - delay)).cos()).abs());
+                noise = noise.max(x[1].abs());
+            }
+        }
+        assert!(err < 2e-3 && err_v < 2e-2, "{err} {err_v}");
+        assert!(noise < 0.01 * 0.02, "{noise}"); // 50 Hz: −40 dB/decade above 6 Hz
+        // Its rate and acceleration are those of its output.
+        let mut g = CausalFilter::<1>::new(fc).unwrap();
+        let (mut x, mut v, mut a) = ([0.0], [0.0], [0.0]);
+        let mut prev = (0.0, 0.0);
+        for k in 0..400 {
+            let t = k as f64 / fs;
+            g.push(
+                t,
+                &[if t > 0.5 { 1.0 } else { 0.0 }],
+                &mut x,
+                &mut v,
+                &mut a,
+            );
+            if k > 0 {
+                assert!((x[0] - prev.0 - 0.5 * (v[0] + prev.1) / fs).abs() < 1e-12);
+            }
+            prev = (x[0], v[0]);
+        }
+        assert!((x[0] - 1.0).abs() < 1e-3 && v[0].abs() < 1e-2);
+        assert!(CausalFilter::<1>::new(0.0).is_err());
     }
 
     #[test]

@@ -7,8 +7,11 @@
 //! world wrench: [`InverseDynamics::base_wrench`] gives the wrench). Gravity is [`GRAVITY`]. The
 //! body dimensions q22..q25 are constants here (no velocity).
 //!
-//! Everything is in world axes, on the world poses that [`bip_model::Model::forward_kinematics`]
-//! already computes. Forward pass: angular velocity and acceleration of each frame and the
+//! Everything is in world axes. The world rotation and origin of every frame come from the
+//! same recursion as [`bip_model::Model::forward_kinematics`] (`R_j = R_p·Rx(α)·Rz(θ)`, origin
+//! `o_p + r·x_p + λ·z_j`), written here column by column and without the quaternions and poses
+//! that the kinematics also keeps: computed once per call, shared by the RNEA, the mass matrix
+//! and the point queries (forward dynamics computes them once for both). Forward pass: angular velocity and acceleration of each frame and the
 //! acceleration of its origin (gravity enters as an upward acceleration of the world). Each body
 //! gives the force and the moment about its frame origin, `n = I_O ω̇ + ω × I_O ω + m c × a_O`
 //! (the products with `I_O` done in the body's axes); the backward pass carries them to the
@@ -23,7 +26,7 @@
 //! than the sum of the other two): the same tensors as the exported URDF and MJCF, so the
 //! Pinocchio and MuJoCo oracles see the same robot.
 
-use bip_model::{Data, Joint, Model, Q};
+use bip_model::{Affine, BodyPoint, Joint, Model, Q};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
 /// Number of degrees of freedom (q1..q21).
@@ -43,11 +46,17 @@ enum Dof {
     Prismatic { q: usize, sign: f64 },
 }
 
-/// Constant dynamic data of one frame.
+/// Constant data of one frame.
 #[derive(Clone, Copy, Debug)]
 struct Link {
     parent: usize,
     dof: Dof,
+    /// cos α, sin α of the Khalil-Kleinfinger twist; θ, r, λ as functions of q.
+    cos_alpha: f64,
+    sin_alpha: f64,
+    theta: Affine,
+    r: Affine,
+    lambda: Affine,
     mass: f64,
     /// Centre of mass, frame axes.
     com: Vector3<f64>,
@@ -86,8 +95,10 @@ impl Composite {
 /// [`InverseDynamics::new`]; no call allocates.
 #[derive(Clone, Debug)]
 pub struct InverseDynamics {
-    data: Data,
     links: Vec<Link>,
+    /// World rotation (columns: the frame's axes) and origin of each frame at the last q.
+    rot: Vec<Matrix3<f64>>,
+    origin: Vec<Vector3<f64>>,
     /// Frame of the free-floating base (the first frame with mass: the pelvis).
     base: usize,
     omega: Vec<Vector3<f64>>,
@@ -125,6 +136,11 @@ impl InverseDynamics {
                 Link {
                     parent: model.frame_parent(j).unwrap_or(0),
                     dof,
+                    cos_alpha: f.alpha().cos(),
+                    sin_alpha: f.alpha().sin(),
+                    theta: *f.theta(),
+                    r: *f.r(),
+                    lambda: *f.lambda(),
                     mass: b.mass,
                     com: g,
                     inertia_origin,
@@ -138,8 +154,9 @@ impl InverseDynamics {
             .expect("a model with at least one body with mass");
         let zeros = vec![Vector3::zeros(); n];
         Self {
-            data: model.new_data(),
             links,
+            rot: vec![Matrix3::identity(); n],
+            origin: zeros.clone(),
             base,
             omega: zeros.clone(),
             domega: zeros.clone(),
@@ -151,9 +168,44 @@ impl InverseDynamics {
         }
     }
 
-    /// The kinematics of the last call (world pose of every frame at its q).
-    pub fn data(&self) -> &Data {
-        &self.data
+    /// World rotation of frame `j` at the q of the last call (columns: its x, y, z axes).
+    pub fn frame_rotation(&self, j: usize) -> &Matrix3<f64> {
+        &self.rot[j]
+    }
+
+    /// World origin of frame `j` at the q of the last call.
+    pub fn frame_origin(&self, j: usize) -> Vector3<f64> {
+        self.origin[j]
+    }
+
+    /// World position of the body point `p` at `q` (the q of the last call).
+    pub fn point_position(&self, q: &Q, p: &BodyPoint) -> Vector3<f64> {
+        self.origin[p.frame] + self.rot[p.frame] * p.local_at(q)
+    }
+
+    /// World rotation and origin of every frame at `q` (the recursion of
+    /// [`bip_model::Model::forward_kinematics`], rotations only).
+    ///
+    /// # Panics
+    /// If `model` has another number of frames than the one this workspace was made for.
+    fn kinematics(&mut self, model: &Model, q: &Q) {
+        assert_eq!(
+            model.n_frames(),
+            self.links.len(),
+            "a workspace of another model"
+        );
+        for j in 1..self.links.len() {
+            let l = &self.links[j];
+            let rp = self.rot[l.parent];
+            let (st, ct) = l.theta.eval(q).sin_cos();
+            let (x, y, z) = (rp.column(0), rp.column(1), rp.column(2));
+            let a1 = y * l.cos_alpha + z * l.sin_alpha;
+            let zj = z * l.cos_alpha - y * l.sin_alpha;
+            let xj = x * ct + a1 * st;
+            let yj = a1 * ct - x * st;
+            self.origin[j] = self.origin[l.parent] + x * l.r.eval(q) + zj * l.lambda.eval(q);
+            self.rot[j] = Matrix3::from_columns(&[xj, yj, zj]);
+        }
     }
 
     /// Frame number of the floating base (the pelvis).
@@ -171,7 +223,7 @@ impl InverseDynamics {
     /// World velocity of the world point `p` moving with frame `frame`, at the q̇ of the last
     /// [`InverseDynamics::rnea`] call.
     pub fn point_velocity(&self, frame: usize, p: &Vector3<f64>) -> Vector3<f64> {
-        self.vel[frame] + self.omega[frame].cross(&(p - self.data.frame_origin(frame)))
+        self.vel[frame] + self.omega[frame].cross(&(p - self.origin[frame]))
     }
 
     /// Subtracts from `tau` the generalized force `Jᵀ f` of the force `f` applied at the world
@@ -186,11 +238,11 @@ impl InverseDynamics {
     ) {
         let mut j = frame;
         while j != 0 {
-            let z: Vector3<f64> = self.data.frame_rotation(j).column(2).into_owned();
+            let z: Vector3<f64> = self.rot[j].column(2).into_owned();
             match self.links[j].dof {
                 Dof::None => {}
                 Dof::Revolute { q, sign } => {
-                    tau[q] -= sign * z.dot(&(p - self.data.frame_origin(j)).cross(f));
+                    tau[q] -= sign * z.dot(&(p - self.origin[j]).cross(f));
                 }
                 Dof::Prismatic { q, sign } => tau[q] -= sign * z.dot(f),
             }
@@ -226,18 +278,18 @@ impl InverseDynamics {
         a0: Vector3<f64>,
         tau: &mut [f64; NV],
     ) {
-        model.forward_kinematics(&mut self.data, q);
+        self.kinematics(model, q);
         let n = self.links.len();
         self.omega[0] = Vector3::zeros();
         self.domega[0] = Vector3::zeros();
         self.vel[0] = Vector3::zeros();
         self.acc[0] = a0;
         for j in 1..n {
-            let l = self.links[j];
+            let l = &self.links[j];
             let p = l.parent;
-            let rot = self.data.frame_rotation(j);
+            let rot = &self.rot[j];
             let z: Vector3<f64> = rot.column(2).into_owned();
-            let d = self.data.frame_origin(j) - self.data.frame_origin(p);
+            let d = self.origin[j] - self.origin[p];
             let (wp, dwp) = (self.omega[p], self.domega[p]);
             let mut a = self.acc[p] + dwp.cross(&d) + wp.cross(&wp.cross(&d));
             let mut v = self.vel[p] + wp.cross(&d);
@@ -273,8 +325,8 @@ impl InverseDynamics {
         }
         tau.fill(0.0);
         for j in (1..n).rev() {
-            let l = self.links[j];
-            let z: Vector3<f64> = self.data.frame_rotation(j).column(2).into_owned();
+            let l = &self.links[j];
+            let z: Vector3<f64> = self.rot[j].column(2).into_owned();
             match l.dof {
                 Dof::None => {}
                 Dof::Revolute { q: i, sign } => tau[i] += sign * z.dot(&self.moment[j]),
@@ -282,7 +334,7 @@ impl InverseDynamics {
             }
             let p = l.parent;
             if p != 0 {
-                let d = self.data.frame_origin(j) - self.data.frame_origin(p);
+                let d = self.origin[j] - self.origin[p];
                 let (f, m) = (self.force[j], self.moment[j]);
                 self.force[p] += f;
                 self.moment[p] += m + d.cross(&f);
@@ -295,14 +347,19 @@ impl InverseDynamics {
     /// # Panics
     /// As [`InverseDynamics::rnea`].
     pub fn mass_matrix(&mut self, model: &Model, q: &Q, m: &mut SMatrix<f64, NV, NV>) {
-        model.forward_kinematics(&mut self.data, q);
+        self.kinematics(model, q);
+        self.mass_matrix_here(m);
+    }
+
+    /// The mass matrix at the kinematics of the last call.
+    fn mass_matrix_here(&mut self, m: &mut SMatrix<f64, NV, NV>) {
         let n = self.links.len();
-        let reference = self.data.frame_origin(self.base);
+        let reference = self.origin[self.base];
         for j in 0..n {
             let l = &self.links[j];
             self.composite[j] = if l.mass > 0.0 {
-                let rot = self.data.frame_rotation(j);
-                let c = self.data.frame_origin(j) + rot * l.com - reference;
+                let rot = &self.rot[j];
+                let c = self.origin[j] + rot * l.com - reference;
                 let ig = rot * l.inertia_com * rot.transpose();
                 Composite {
                     mass: l.mass,
@@ -350,12 +407,12 @@ impl InverseDynamics {
         j: usize,
         reference: &Vector3<f64>,
     ) -> Option<(usize, Vector3<f64>, Vector3<f64>)> {
-        let z: Vector3<f64> = self.data.frame_rotation(j).column(2).into_owned();
+        let z: Vector3<f64> = self.rot[j].column(2).into_owned();
         match self.links[j].dof {
             Dof::None => None,
             Dof::Revolute { q, sign } => {
                 let w = z * sign;
-                Some((q, w, (self.data.frame_origin(j) - reference).cross(&w)))
+                Some((q, w, (self.origin[j] - reference).cross(&w)))
             }
             Dof::Prismatic { q, sign } => Some((q, Vector3::zeros(), z * sign)),
         }
@@ -378,7 +435,7 @@ impl InverseDynamics {
         let mut bias = [0.0; NV];
         self.rnea(model, q, qd, &[0.0; NV], &mut bias);
         let mut m = SMatrix::<f64, NV, NV>::zeros();
-        self.mass_matrix(model, q, &mut m);
+        self.mass_matrix_here(&mut m); // the kinematics of the RNEA, at the same q
         let rhs = nalgebra::SVector::<f64, NV>::from_fn(|i, _| tau[i] - bias[i]);
         qdd.fill(0.0);
         if let Some(chol) = m.cholesky() {

@@ -8,7 +8,22 @@
 //! the track after it. Postures closer than [`REFERENCE_INTERVAL_S`] to the previous one are
 //! skipped, so a 600 Hz stream is tracked at 200 Hz (memory: see `docs/comparison.md`). The
 //! simulation's own snapshot cache is off: the track is what is kept.
+//!
+//! A live stream is noisy and cannot be filtered both ways: with [`ReferenceFilter::Causal`] the
+//! kept postures go through a [`CausalFilter`] (2nd-order Butterworth, [`LIVE_CUTOFF_HZ`] by
+//! default) that also gives their velocities and accelerations, so the feedforward no longer
+//! differentiates noise twice; the simulated robot then tracks the motion delayed by the
+//! filter's [`ReferenceFilter::delay_s`]. Recordings are best filtered zero-phase before they are
+//! fed ([`crate::series`]), with [`ReferenceFilter::None`].
+//!
+//! Memory: the track is 179 MB per simulated hour. The postures are kept too (544 B each, 392 MB
+//! per hour at 200 Hz): all of them for a recording (a restart anywhere, new settings from the
+//! start), only the last [`Feed::keep_reference_s`] behind the simulated time for a live stream
+//! ([`Feed::LIVE`]: 60 s, forgotten in 60 s pieces, so at most 18 MB however long it runs);
+//! restarts and new settings then start at the oldest posture kept at the earliest.
 
+use crate::filter::{CausalFilter, FilterError};
+use crate::rnea::NV;
 use crate::sim::{Reference, SimConfig, Simulation};
 use crate::track::{SAMPLE_INTERVAL_S, SimTrack, TrackSample};
 use bip_model::{Model, Q};
@@ -20,6 +35,69 @@ use std::time::{Duration, Instant};
 
 /// Shortest time between two tracked reference postures [s].
 pub const REFERENCE_INTERVAL_S: f64 = 0.005;
+
+/// Cutoff of the causal filter of live postures [Hz]: the zero-phase default of recordings
+/// (walking's kinematics lie below it); delay 37.5 ms.
+pub const LIVE_CUTOFF_HZ: f64 = 6.0;
+
+/// How long the postures of a live stream are kept behind the simulated time [s].
+pub const LIVE_KEEP_S: f64 = 60.0;
+
+/// How the thread takes its postures.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Feed {
+    pub filter: ReferenceFilter,
+    /// Postures older than this behind the simulated time are forgotten [s]; `None`: all kept.
+    pub keep_reference_s: Option<f64>,
+}
+
+impl Feed {
+    /// A recording (or any series fed whole): postures as they come, all kept.
+    pub const RECORDING: Self = Self {
+        filter: ReferenceFilter::None,
+        keep_reference_s: None,
+    };
+    /// A live stream: causally filtered, the last [`LIVE_KEEP_S`] kept.
+    pub const LIVE: Self = Self {
+        filter: ReferenceFilter::LIVE,
+        keep_reference_s: Some(LIVE_KEEP_S),
+    };
+}
+
+/// How the postures fed to the thread are filtered.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ReferenceFilter {
+    /// As they come; velocities and accelerations by central differences (a recording already
+    /// filtered, or noise-free postures).
+    None,
+    /// A causal 2nd-order Butterworth low-pass with this cutoff [Hz], which also gives the
+    /// derivatives (live streams).
+    Causal { cutoff_hz: f64 },
+}
+
+impl ReferenceFilter {
+    /// The causal filter of live streams at [`LIVE_CUTOFF_HZ`].
+    pub const LIVE: Self = Self::Causal {
+        cutoff_hz: LIVE_CUTOFF_HZ,
+    };
+
+    /// How far behind the postures the filtered reference is for slow motions [s].
+    pub fn delay_s(&self) -> f64 {
+        match self {
+            Self::None => 0.0,
+            Self::Causal { cutoff_hz } => {
+                std::f64::consts::SQRT_2 / (std::f64::consts::TAU * cutoff_hz)
+            }
+        }
+    }
+
+    fn build(&self) -> Result<Option<CausalFilter<NV>>, FilterError> {
+        match *self {
+            Self::None => Ok(None),
+            Self::Causal { cutoff_hz } => CausalFilter::new(cutoff_hz).map(Some),
+        }
+    }
+}
 
 /// Wall time the thread steps before it looks at new postures and commands again.
 const SLICE: Duration = Duration::from_millis(5);
@@ -69,6 +147,9 @@ pub struct WorkerStatus {
     pub realtime_factor: f64,
     /// Falls and non-finite steps (each restarted from the kinematics).
     pub falls: usize,
+    /// Postures kept, and their memory [bytes].
+    pub reference_postures: usize,
+    pub reference_bytes: usize,
     /// Restarts asked for.
     pub restarts: usize,
     /// Postures refused (non-finite, out of time order) and the last reason.
@@ -89,6 +170,8 @@ impl WorkerStatus {
             reference_until: None,
             realtime_factor: 0.0,
             falls: 0,
+            reference_postures: 0,
+            reference_bytes: 0,
             restarts: 0,
             refused: 0,
             last_error: None,
@@ -119,8 +202,19 @@ pub struct SimWorker {
 }
 
 impl SimWorker {
-    /// Starts the thread; it simulates `model` with `config` once postures arrive.
+    /// Starts the thread; it simulates `model` with `config` once postures arrive, taking them
+    /// as they come and keeping them all ([`Feed::RECORDING`]).
     pub fn start(model: Arc<Model>, config: SimConfig) -> std::io::Result<Self> {
+        Self::start_with(model, config, Feed::RECORDING)
+    }
+
+    /// Starts the thread taking postures as `feed` says (a bad cutoff is an `InvalidInput`
+    /// error).
+    pub fn start_with(model: Arc<Model>, config: SimConfig, feed: Feed) -> std::io::Result<Self> {
+        let causal = feed
+            .filter
+            .build()
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?;
         let config = without_snapshots(config);
         let (tx, rx) = unbounded();
         let track = Arc::new(RwLock::new(SimTrack::new()));
@@ -131,6 +225,8 @@ impl SimWorker {
             sim: None,
             first: None,
             gate: PostureGate::default(),
+            filter: causal,
+            keep_reference_s: feed.keep_reference_s,
             finished: false,
             next_sample: 0.0,
             track: track.clone(),
@@ -226,14 +322,45 @@ fn without_snapshots(mut c: SimConfig) -> SimConfig {
     c
 }
 
+/// A posture kept for the simulation, with its derivatives when filtered.
+#[derive(Clone, Copy)]
+struct Kept {
+    t: f64,
+    q: Q,
+    rates: Option<([f64; NV], [f64; NV])>,
+}
+
+impl Kept {
+    fn push_to(&self, sim: &mut Simulation) -> Result<(), crate::sim::ReferenceError> {
+        match self.rates {
+            None => sim.push_reference(self.t, self.q),
+            Some((v, a)) => sim.push_reference_with_derivatives(self.t, self.q, v, a),
+        }
+    }
+
+    /// The reference of this posture and the next.
+    fn with(&self, next: &Kept) -> Result<Reference, crate::sim::ReferenceError> {
+        let (t, q) = (vec![self.t, next.t], vec![self.q, next.q]);
+        match (self.rates, next.rates) {
+            (Some((v0, a0)), Some((v1, a1))) => {
+                Reference::with_derivatives(t, q, vec![v0, v1], vec![a0, a1])
+            }
+            _ => Reference::new(t, q),
+        }
+    }
+}
+
 /// The thread's side.
 struct Runner {
     model: Arc<Model>,
     config: SimConfig,
     sim: Option<Simulation>,
     /// The first posture, until the second arrives.
-    first: Option<(f64, Q)>,
+    first: Option<Kept>,
     gate: PostureGate,
+    /// The causal filter of the postures, if any.
+    filter: Option<CausalFilter<NV>>,
+    keep_reference_s: Option<f64>,
     /// No more postures will come.
     finished: bool,
     next_sample: f64,
@@ -283,10 +410,15 @@ impl Runner {
     }
 
     /// How far the simulation may go: the postures' derivatives are final up to the one before
-    /// the last (central differences), so a run does not depend on when postures arrived.
+    /// the last (central differences; all of them when filtered), so a run does not depend on
+    /// when postures arrived.
     fn end(&self, sim: &Simulation) -> f64 {
         let times = sim.reference().times();
-        let last = if self.finished { 1 } else { 2 };
+        let last = if self.finished || self.filter.is_some() {
+            1
+        } else {
+            2
+        };
         times[times.len().saturating_sub(last)]
     }
 
@@ -333,6 +465,9 @@ impl Runner {
                 self.sim = None;
                 self.first = None;
                 self.gate = PostureGate::default();
+                if let Some(f) = self.filter.as_mut() {
+                    f.reset();
+                }
                 self.track().clear();
                 self.simulated_s = 0.0;
                 self.stepping = Duration::ZERO;
@@ -348,15 +483,18 @@ impl Runner {
         if !self.gate.admit(t) {
             return Ok(());
         }
-        match (self.sim.as_mut(), self.first) {
-            (Some(sim), _) => sim.push_reference(t, q).map_err(|e| e.to_string())?,
+        let kept = self.filtered(t, q)?;
+        match (self.sim.as_mut(), self.first.take()) {
+            (Some(sim), _) => kept.push_to(sim).map_err(|e| e.to_string())?,
             (None, None) => {
                 Reference::new(vec![t], vec![q]).map_err(|e| e.to_string())?;
-                self.first = Some((t, q));
+                self.first = Some(kept);
             }
-            (None, Some((t0, q0))) => {
-                let r = Reference::new(vec![t0, t], vec![q0, q]).map_err(|e| e.to_string())?;
-                self.first = None;
+            (None, Some(first)) => {
+                let r = first.with(&kept).map_err(|e| {
+                    self.first = Some(first);
+                    e.to_string()
+                })?;
                 self.begin(r);
                 if self.sim.is_none() {
                     return Err(self.status().last_error.clone().unwrap_or_default());
@@ -367,6 +505,31 @@ impl Runner {
         self.finished = false;
         self.status().reference_until = Some(t);
         Ok(())
+    }
+
+    /// The posture at `t` as kept: through the filter if there is one (refused when not finite,
+    /// so the filter never takes a NaN).
+    fn filtered(&mut self, t: f64, q: Q) -> Result<Kept, String> {
+        let Some(filter) = self.filter.as_mut() else {
+            return Ok(Kept { t, q, rates: None });
+        };
+        if let Some(i) = q.iter().position(|x| !x.is_finite()) {
+            return Err(format!("q{} is not a finite number", i + 1));
+        }
+        if let Some(last) = self.gate.last.filter(|&last| t <= last) {
+            return Err(format!("time {t} s does not increase (previous {last} s)"));
+        }
+        let mut u = [0.0; NV];
+        u.copy_from_slice(&q[..NV]);
+        let (mut x, mut v, mut a) = ([0.0; NV], [0.0; NV], [0.0; NV]);
+        filter.push(t, &u, &mut x, &mut v, &mut a);
+        let mut qf = q;
+        qf[..NV].copy_from_slice(&x);
+        Ok(Kept {
+            t,
+            q: qf,
+            rates: Some((v, a)),
+        })
     }
 
     /// A new simulation of `reference` from its first posture.
@@ -434,11 +597,24 @@ impl Runner {
         }
         self.simulated_s += steps as f64 * dt;
         self.stepping += started.elapsed();
+        if let Some(keep) = self.keep_reference_s {
+            // Forget in pieces of `keep` (each drain moves what is kept).
+            let now = sim.time();
+            if now - sim.reference().span().0 > 2.0 * keep {
+                self.sim
+                    .as_mut()
+                    .expect("simulating")
+                    .forget_reference_before(now - keep);
+            }
+        }
+        let Some(sim) = self.sim.as_ref() else { return };
         let (falls, until) = (sim.events().len(), sim.time());
         let factor = self.simulated_s / self.stepping.as_secs_f64().max(1e-9);
         let mut status = self.status();
         status.simulated_until = Some(until);
         status.falls = falls;
         status.realtime_factor = factor;
+        status.reference_postures = sim.reference().len();
+        status.reference_bytes = sim.reference().heap_bytes();
     }
 }

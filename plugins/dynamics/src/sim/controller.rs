@@ -34,11 +34,13 @@ pub struct Gains {
 }
 
 impl Default for Gains {
-    /// 3000 N·m/rad and 60 N·m·s/rad on every joint (see `docs/dynamics.md`).
+    /// 10 000 N·m/rad and 200 N·m·s/rad on every joint: BIP's geared joints are position
+    /// controlled. 3000 / 60 left 1.3° RMS of joint error on the synthetic walk, these 0.4°
+    /// (`docs/dynamics.md`); implicit, they stay stable at 1 ms.
     fn default() -> Self {
         Self {
-            kp: [3000.0; NJ],
-            kd: [60.0; NJ],
+            kp: [10_000.0; NJ],
+            kd: [200.0; NJ],
         }
     }
 }
@@ -58,16 +60,17 @@ pub struct AssistGains {
 }
 
 impl Default for AssistGains {
-    /// 20 kN/m, 2 kN·s/m; 2 kN·m/rad, 200 N·m·s/rad; at most 500 N (about half BIP's weight)
-    /// and 200 N·m.
+    /// 100 kN/m, 10 kN·s/m; 10 kN·m/rad, 1 kN·m·s/rad; at most 1000 N (about BIP's weight) and
+    /// 1000 N·m. The earlier 500 N / 200 N·m sat at their bounds on the walks (the synthetic
+    /// walk's own residual moment peaks at 300 N·m), the pelvis 25 mm off (`docs/dynamics.md`).
     fn default() -> Self {
         Self {
-            kp: 20_000.0,
-            kd: 2_000.0,
-            kr: 2_000.0,
-            dr: 200.0,
-            force_max: 500.0,
-            moment_max: 200.0,
+            kp: 100_000.0,
+            kd: 10_000.0,
+            kr: 10_000.0,
+            dr: 1_000.0,
+            force_max: 1000.0,
+            moment_max: 1000.0,
         }
     }
 }
@@ -161,12 +164,12 @@ mod tests {
         let g = AssistGains::default();
         let none = (Vector3::zeros(), Vector3::zeros());
         let (f, m) = assist(&g, &at(0.0), &at(0.001), none);
-        assert!((f.x - 20.0).abs() < 1e-9 && m.norm() == 0.0);
+        assert!((f.x - 100.0).abs() < 1e-9 && m.norm() == 0.0);
         let (f, _) = assist(&g, &at(0.0), &at(1.0), none);
         assert!((f.norm() - g.force_max).abs() < 1e-9);
         let ff = (Vector3::new(0.0, 100.0, 0.0), Vector3::new(0.0, 0.0, -30.0));
         let (f, m) = assist(&g, &at(0.0), &at(0.001), ff);
-        assert!((f - Vector3::new(20.0, 100.0, 0.0)).norm() < 1e-9);
+        assert!((f - Vector3::new(100.0, 100.0, 0.0)).norm() < 1e-9);
         assert!((m - ff.1).norm() < 1e-12);
     }
 }

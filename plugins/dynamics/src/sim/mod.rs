@@ -329,6 +329,25 @@ impl Simulation {
         self.reference.push(time, q)
     }
 
+    /// Appends a reference posture with its derivatives (a causally filtered live stream; see
+    /// [`Reference::push_with_derivatives`]).
+    pub fn push_reference_with_derivatives(
+        &mut self,
+        time: f64,
+        q: Q,
+        qd: [f64; NV],
+        qdd: [f64; NV],
+    ) -> Result<(), ReferenceError> {
+        self.reference.push_with_derivatives(time, q, qd, qdd)
+    }
+
+    /// Forgets the reference before `t` (at most the current time; see
+    /// [`Reference::forget_before`]): restarts and new settings then start from there at the
+    /// earliest.
+    pub fn forget_reference_before(&mut self, t: f64) {
+        self.reference.forget_before(t.min(self.state.time));
+    }
+
     /// The inverse dynamics of the reference at the start of the last step (the feedforward's
     /// torques, the contact forces that best explain the kinematics and their residual).
     pub fn reference_dynamics(&self) -> &FrameDynamics {

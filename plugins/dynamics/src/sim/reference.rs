@@ -110,6 +110,52 @@ impl Reference {
         Ok(())
     }
 
+    /// Appends a posture with its velocities and accelerations (a causally filtered live
+    /// stream): checked like [`Reference::with_derivatives`]; nothing before it changes. The
+    /// dimensions stay those of the first posture.
+    pub fn push_with_derivatives(
+        &mut self,
+        time: f64,
+        q: Q,
+        qd: [f64; NV],
+        qdd: [f64; NV],
+    ) -> Result<(), ReferenceError> {
+        let row = self.time.len();
+        check_row(row, time, &q, self.time.last().copied())?;
+        if let Some(i) = qd.iter().chain(&qdd).position(|x| !x.is_finite()) {
+            return Err(ReferenceError::NotFinite {
+                row,
+                index: i % NV + 1,
+            });
+        }
+        let mut q = q;
+        q[DIMS_START..].copy_from_slice(&self.q[0][DIMS_START..]);
+        self.time.push(time);
+        self.q.push(q);
+        self.qd.push(qd);
+        self.qdd.push(qdd);
+        Ok(())
+    }
+
+    /// Drops the postures before the last one at or before `t` (a live stream keeps only its
+    /// recent past): the reference then starts there. Nothing is dropped when that is the first.
+    pub fn forget_before(&mut self, t: f64) {
+        let k = self.time.partition_point(|&x| x <= t).saturating_sub(1);
+        if k > 0 {
+            self.time.drain(..k);
+            self.q.drain(..k);
+            self.qd.drain(..k);
+            self.qdd.drain(..k);
+        }
+    }
+
+    /// Heap memory of the series [bytes].
+    pub fn heap_bytes(&self) -> usize {
+        self.time.capacity() * size_of::<f64>()
+            + self.q.capacity() * size_of::<Q>()
+            + (self.qd.capacity() + self.qdd.capacity()) * size_of::<[f64; NV]>()
+    }
+
     /// Number of postures.
     pub fn len(&self) -> usize {
         self.time.len()
@@ -264,6 +310,19 @@ mod tests {
         for t in [0.0, 0.013, 0.04, 0.069] {
             assert_eq!(live.sample(t), whole.sample(t));
         }
+    }
+
+    #[test]
+    fn forgetting_the_past_keeps_the_rest_as_it_was() {
+        let whole = parabola(11);
+        let mut recent = whole.clone();
+        recent.forget_before(0.055);
+        assert_eq!(recent.span(), (0.05, 0.1));
+        for t in [0.05, 0.061, 0.099] {
+            assert_eq!(recent.sample(t), whole.sample(t));
+        }
+        recent.forget_before(0.0);
+        assert_eq!(recent.len(), 6);
     }
 
     #[test]

@@ -3,6 +3,7 @@
 mod alloc;
 mod contact;
 mod mjcf;
+mod motion;
 #[cfg(feature = "bevy")]
 mod plugin;
 mod rnea;

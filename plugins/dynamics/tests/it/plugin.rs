@@ -1,7 +1,7 @@
 //! The Bevy plugin under `MinimalPlugins`: postures written as messages are simulated on the
 //! thread, and the state shown at a target is the track's, forward and back.
 
-use super::sim::squat;
+use super::motion::squat;
 use bevy::prelude::*;
 use bip_dynamics::plugin::{
     DynamicsPlugin, ReferencePosture, SimulatedState, SimulationTarget, Simulator,

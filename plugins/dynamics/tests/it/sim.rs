@@ -1,41 +1,9 @@
 //! The rapier simulation: standing still without help, tracking a squat with little assist,
 //! determinism, snapshots, falls.
 
+use super::motion::squat;
 use bip_dynamics::sim::{Assist, EventKind, Reference, SimConfig, SimState, Simulation};
 use bip_model::{Model, Q, standing};
-
-/// A squat with the soles flat on the ground: ankle dorsiflexion a, knee 2a, hip flexion a
-/// (trunk upright), the pelvis lowered to keep the feet where they are. `a` goes 0 → `depth` →
-/// 0 over `period` seconds, sampled at 100 Hz for `seconds`.
-pub(crate) fn squat(depth: f64, period: f64, seconds: f64) -> Reference {
-    let model = Model::bip2000();
-    let mut data = model.new_data();
-    let n = (seconds * 100.0) as usize + 1;
-    let mut time = Vec::with_capacity(n);
-    let mut postures = Vec::with_capacity(n);
-    for k in 0..n {
-        let t = k as f64 / 100.0;
-        let a = 0.5 * depth * (1.0 - (std::f64::consts::TAU * t / period).cos());
-        let mut q = standing();
-        for (ankle, knee, hip) in [(1, 2, 3), (5, 6, 7)] {
-            q[ankle] = -a;
-            q[knee] = 2.0 * a;
-            q[hip] = -a;
-        }
-        q[16] = 2.0 * 0.41 * (a.cos() - 1.0);
-        model.forward_kinematics(&mut data, &q);
-        for tag in [19, 20] {
-            let sole = model.point_position(&data, &q, &model.tag_point(tag));
-            assert!(
-                sole.coords.norm() > 0.1 && sole.y.abs() < 1e-9,
-                "sole at {sole}"
-            );
-        }
-        time.push(t);
-        postures.push(q);
-    }
-    Reference::new(time, postures).unwrap()
-}
 
 fn run(reference: Reference, config: SimConfig, until: f64) -> (Simulation, Vec<SimState>) {
     let mut sim = Simulation::new(Model::bip2000(), reference, config).unwrap();
@@ -105,8 +73,9 @@ fn squat_is_tracked_with_the_assist() {
         .iter()
         .map(|s| s.assist.moment.norm())
         .fold(0.0, f64::max);
+    // Under 5 % of body weight, a fraction of a millimetre of pelvis error at 100 kN/m.
     assert!(
-        force < 25.0 && moment < 5.0,
+        force < 0.05 * 104.81 * 9.81 && moment < 5.0,
         "assist peak {force} N, {moment} N·m"
     );
 }

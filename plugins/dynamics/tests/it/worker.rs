@@ -1,10 +1,12 @@
 //! The simulation thread and its track: a run fed posture by posture, at any pace, is the
 //! straight run; restarts, new settings, refused postures and clearing do what they say.
 
-use super::sim::squat;
+use super::motion::squat;
+use bip_dynamics::filter::CausalFilter;
+use bip_dynamics::rnea::NV;
 use bip_dynamics::sim::{EventKind, Reference, SimConfig, Simulation};
 use bip_dynamics::track::{SAMPLE_INTERVAL_S, SimTrack, TrackSample};
-use bip_dynamics::worker::SimWorker;
+use bip_dynamics::worker::{Feed, LIVE_CUTOFF_HZ, ReferenceFilter, SimWorker};
 use bip_model::{Model, standing};
 use std::time::Duration;
 
@@ -68,6 +70,104 @@ fn a_run_fed_posture_by_posture_is_the_straight_run() {
             status.lag()
         );
     }
+}
+
+/// `reference` through the live feed's causal filter, as the thread filters it.
+fn causally_filtered(reference: &Reference) -> Reference {
+    let mut f = CausalFilter::<NV>::new(LIVE_CUTOFF_HZ).unwrap();
+    let (mut qs, mut vs, mut accs) = (Vec::new(), Vec::new(), Vec::new());
+    for (t, q) in reference.times().iter().zip(reference.postures()) {
+        let mut u = [0.0; NV];
+        u.copy_from_slice(&q[..NV]);
+        let (mut x, mut v, mut a) = ([0.0; NV], [0.0; NV], [0.0; NV]);
+        f.push(*t, &u, &mut x, &mut v, &mut a);
+        let mut qf = *q;
+        qf[..NV].copy_from_slice(&x);
+        qs.push(qf);
+        vs.push(v);
+        accs.push(a);
+    }
+    Reference::with_derivatives(reference.times().to_vec(), qs, vs, accs).unwrap()
+}
+
+#[test]
+fn a_live_feed_is_the_straight_run_of_the_causally_filtered_postures() {
+    // Noise on the knees, as a live solver gives.
+    let clean = squat(0.3, 1.0, 1.2);
+    let noisy: Vec<_> = clean
+        .postures()
+        .iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let mut q = *q;
+            q[2] += 0.01 * ((i * 7919 % 13) as f64 / 6.0 - 1.0);
+            q[6] -= 0.01 * ((i * 104_729 % 11) as f64 / 5.0 - 1.0);
+            q
+        })
+        .collect();
+    let raw = Reference::new(clean.times().to_vec(), noisy).unwrap();
+    let filtered = causally_filtered(&raw);
+    let end = raw.span().1;
+    let mut straight = Simulation::new(Model::bip2000(), filtered.clone(), config()).unwrap();
+    let worker = SimWorker::start_with(Model::bip2000(), config(), Feed::LIVE).unwrap();
+    feed(&worker, &raw, 5);
+    // Filtered postures come with their derivatives: the thread need not wait for the next one.
+    assert!(
+        worker.wait_until(end, WAIT),
+        "the thread reaches the last posture"
+    );
+    let track = worker.track();
+    for i in 0..track.len() {
+        let s = track.get(i).unwrap();
+        straight.step_to(s.time);
+        let expected = TrackSample::new(
+            straight.state(),
+            straight.reference_dynamics(),
+            &filtered.sample(s.time).q,
+        );
+        assert_eq!(*s, expected, "sample {i} at {:.3} s", s.time);
+    }
+    // The filter's delay is what the feed says.
+    assert!((ReferenceFilter::LIVE.delay_s() - 0.0375).abs() < 1e-4);
+    // The filtered knee is smoother than the raw one: less second difference.
+    let roughness = |r: &Reference| -> f64 {
+        let p = r.postures();
+        (1..p.len() - 1)
+            .map(|k| (p[k + 1][2] - 2.0 * p[k][2] + p[k - 1][2]).abs())
+            .sum()
+    };
+    assert!(roughness(&filtered) < 0.2 * roughness(&raw));
+}
+
+#[test]
+fn a_live_feed_keeps_only_its_recent_postures() {
+    // 10 s of squats at 100 Hz, 1 s kept (forgotten in pieces: 1 to 2 s behind).
+    let squats = squat(0.3, 1.0, 10.0);
+    let end = squats.span().1;
+    let live = Feed {
+        keep_reference_s: Some(1.0),
+        ..Feed::LIVE
+    };
+    let worker = SimWorker::start_with(Model::bip2000(), config(), live).unwrap();
+    feed(&worker, &squats, 0);
+    assert!(worker.wait_until(end, WAIT));
+    let kept = worker.status().reference_postures;
+    assert!((100..=202).contains(&kept), "{kept} postures kept of 1001");
+    // A restart before what is kept starts at the oldest posture kept.
+    worker.restart_at(1.0);
+    assert!(worker.wait_until(end, WAIT));
+    let track = worker.track();
+    let restarted = (0..track.len())
+        .rev()
+        .map(|i| track.get(i).unwrap())
+        .find(|s| s.joint_rms == 0.0 && s.time > 1.0)
+        .expect("a sample placed on the kinematics");
+    assert!(
+        (end - 2.0 - 0.01..=end - 1.0).contains(&restarted.time),
+        "restarted at {}",
+        restarted.time
+    );
+    assert_eq!(worker.status().restarts, 1);
 }
 
 #[test]
