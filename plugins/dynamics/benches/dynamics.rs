@@ -61,6 +61,12 @@ fn thread_cpu<R>(b: &mut Bencher, mut f: impl FnMut() -> R) {
     })
 }
 
+/// Benchmarks `f` in wall-clock time as `name` and in thread CPU time as `name (thread CPU)`.
+fn wall_and_cpu<R>(c: &mut Criterion, name: &str, mut f: impl FnMut() -> R) {
+    c.bench_function(name, |b| b.iter(&mut f));
+    c.bench_function(&format!("{name} (thread CPU)"), |b| thread_cpu(b, &mut f));
+}
+
 fn bench_simulation(c: &mut Criterion) {
     for (name, assist) in [
         ("simulation step, squat, assist", Assist::Residual),
@@ -74,10 +80,7 @@ fn bench_simulation(c: &mut Criterion) {
         let mut sim = Simulation::new(Model::bip2000(), motion::squat(0.5, 2.0, 60.0), config)
             .expect("simulable");
         sim.step_to(0.5);
-        c.bench_function(name, |b| b.iter(|| black_box(sim.step().tau[2])));
-        c.bench_function(&format!("{name} (thread CPU)"), |b| {
-            thread_cpu(b, || sim.step().tau[2])
-        });
+        wall_and_cpu(c, name, || sim.step().tau[2]);
     }
 }
 
@@ -120,27 +123,14 @@ fn bench(c: &mut Criterion) {
     let mut id = InverseDynamics::new(&model);
     let (q, qd, qdd) = state();
     let mut tau = [0.0; NV];
-    c.bench_function("rnea (21 DOF)", |b| {
-        b.iter(|| {
-            id.rnea(
-                &model,
-                black_box(&q),
-                black_box(&qd),
-                black_box(&qdd),
-                &mut tau,
-            )
-        })
-    });
-    c.bench_function("rnea (21 DOF) (thread CPU)", |b| {
-        thread_cpu(b, || {
-            id.rnea(
-                &model,
-                black_box(&q),
-                black_box(&qd),
-                black_box(&qdd),
-                &mut tau,
-            )
-        })
+    wall_and_cpu(c, "rnea (21 DOF)", || {
+        id.rnea(
+            &model,
+            black_box(&q),
+            black_box(&qd),
+            black_box(&qdd),
+            &mut tau,
+        )
     });
     let mut m = SMatrix::<f64, NV, NV>::zeros();
     c.bench_function("mass matrix (CRBA)", |b| {
@@ -178,23 +168,10 @@ fn bench(c: &mut Criterion) {
         },
     );
     let (q2, qd2, qdd2) = double_support();
-    c.bench_function(
+    wall_and_cpu(
+        c,
         "inverse frame, double support (RNEA + contact NNLS + residual)",
-        |b| {
-            b.iter(|| {
-                solver.solve(
-                    &model,
-                    black_box(&q2),
-                    black_box(&qd2),
-                    black_box(&qdd2),
-                    &mut out,
-                )
-            })
-        },
-    );
-
-    c.bench_function("inverse frame, double support (thread CPU)", |b| {
-        thread_cpu(b, || {
+        || {
             solver.solve(
                 &model,
                 black_box(&q2),
@@ -202,8 +179,8 @@ fn bench(c: &mut Criterion) {
                 black_box(&qdd2),
                 &mut out,
             )
-        })
-    });
+        },
+    );
 
     // The same contact problem (32 edges, all touching) by NNLS and by clarabel.
     solver.solve(&model, &q2, &qd2, &qdd2, &mut out);

@@ -263,9 +263,10 @@ impl PostureSeries {
         let tau = std::f64::consts::TAU;
         let mut out = self.q.clone();
         for k in 1..out.len() {
-            for i in 18..NV {
-                let jump = out[k][i] - out[k - 1][i];
-                out[k][i] -= tau * (jump / tau).round();
+            let (before, after) = out.split_at_mut(k);
+            let previous = &before[k - 1];
+            for (x, p) in after[0][18..NV].iter_mut().zip(&previous[18..NV]) {
+                *x -= tau * ((*x - p) / tau).round();
             }
         }
         out

@@ -572,10 +572,7 @@ impl Runner {
         let started = Instant::now();
         let mut steps = 0u32;
         let mut dt = 0.0;
-        loop {
-            let Some(end) = self.sim.as_ref().map(|s| self.end(s)) else {
-                break;
-            };
+        while let Some(end) = self.sim.as_ref().map(|s| self.end(s)) {
             let sim = self.sim.as_mut().expect("simulating");
             dt = sim.config().dt;
             if sim.time() + 0.5 * dt > end {
@@ -587,7 +584,7 @@ impl Runner {
                 self.record();
             }
             steps += 1;
-            if steps % 16 == 0 && started.elapsed() > SLICE {
+            if steps.is_multiple_of(16) && started.elapsed() > SLICE {
                 break;
             }
         }

@@ -50,11 +50,11 @@ impl RunMetrics {
     /// Adds a simulated state and the reference posture at its time.
     pub fn add(&mut self, s: &SimState, reference: &Q) {
         self.states += 1;
-        for i in 0..NJ {
+        for (i, peak) in self.torque_peak.iter_mut().enumerate() {
             let e = s.q[i] - reference[i];
             self.joint_sq += e * e;
             self.joint_max = self.joint_max.max(e.abs());
-            self.torque_peak[i] = self.torque_peak[i].max(s.tau[i].abs());
+            *peak = peak.max(s.tau[i].abs());
         }
         let d = (0..3)
             .map(|c| (s.q[15 + c] - reference[15 + c]).powi(2))
