@@ -10,8 +10,8 @@
 use super::packet::{self, FrameInfo, MarkerSetDesc, PacketError, ServerInfo, Target, Version, id};
 use crate::FrameFlags;
 use crate::files::{Axis, Conversion, LabAxes, LengthUnit};
-use crate::net::resolve;
 use crate::net::stream::{Connected, NetSource, NetStats, Sample, Session, StreamConfig};
+use crate::net::{is_timeout, resolve};
 use std::net::{IpAddr, SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -161,13 +161,6 @@ fn exchange<'b>(
             Err(e) => return Err(e.into()),
         }
     }
-}
-
-fn is_timeout(e: &std::io::Error) -> bool {
-    matches!(
-        e.kind(),
-        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-    )
 }
 
 /// The marker set to stream and its model id (index among the described sets + 1).

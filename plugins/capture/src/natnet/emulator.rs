@@ -245,12 +245,7 @@ impl Server {
         }
         while self.schedule.take() {
             let frame = self.feed.next_frame()?;
-            self.counter = self.counter.wrapping_add(1);
-            self.stats.frames += 1;
-            let fault = self.faults.at(u64::from(self.counter));
-            if fault != Fault::None {
-                self.stats.faults += 1;
-            }
+            let fault = self.stats.take_frame(&mut self.counter, &self.faults);
             match fault {
                 Fault::Disconnect => self.clients.clear(),
                 Fault::Garbage => {

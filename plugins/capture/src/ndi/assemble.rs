@@ -8,7 +8,7 @@
 
 use super::bx::TrackingData;
 use super::labelling::{LabelCounts, MAX_LABELS, Tracks};
-use crate::frame::FrameClock;
+use crate::net::reader::LinkClock;
 use crate::{FrameFlags, MarkerFrame};
 use nalgebra::Point3;
 use std::sync::Arc;
@@ -41,7 +41,7 @@ pub struct Assembler {
     pub rate_hz: f64,
     pub to_metres: f64,
     mode: LabelMode,
-    clock: FrameClock,
+    clock: LinkClock,
     tracks: Tracks,
     candidates: Vec<Point3<f64>>,
     origin: Vec<u16>,
@@ -62,7 +62,7 @@ impl Assembler {
             rate_hz,
             to_metres,
             mode,
-            clock: FrameClock::default(),
+            clock: LinkClock::default(),
             tracks: Tracks::new(0),
             candidates: Vec::with_capacity(2 * MAX_LABELS),
             origin: Vec::with_capacity(2 * MAX_LABELS),
@@ -74,9 +74,10 @@ impl Assembler {
         self.labels.clone()
     }
 
-    /// Forgets the frame clock (after a reconnect the device counts from anew).
-    pub fn restart_clock(&mut self) {
-        self.clock.restart();
+    /// Forgets the device's frame count after a reconnect, the link having been down for
+    /// `down` (the frames missed meanwhile count as dropped: [`LinkClock`]).
+    pub fn restart_clock(&mut self, down: std::time::Duration) {
+        self.clock.reconnected(down, self.rate_hz);
     }
 
     fn fix_layout(&mut self, data: &TrackingData) {
@@ -253,6 +254,20 @@ mod tests {
         assert_eq!((f.unwrap().frame_no, c.dropped), (13, 2));
         let (f, c) = a.assemble(&data(13, &[None, None]), 0);
         assert!(f.is_none() && c.duplicate);
+    }
+
+    #[test]
+    fn a_reconnect_continues_the_clock_after_the_time_the_link_was_down() {
+        let mut a = Assembler::new(None, 100.0, 0.001, LabelMode::Identity);
+        a.assemble(&data(500, &[None]), 0);
+        a.assemble(&data(501, &[None]), 0);
+        // Half a second unplugged; the device counts from 0 again.
+        a.restart_clock(std::time::Duration::from_millis(500));
+        let (f, c) = a.assemble(&data(0, &[None]), 0);
+        let f = f.unwrap();
+        assert_eq!((f.frame_no, c.dropped), (552, 50));
+        assert!(f.flags.contains(FrameFlags::AFTER_GAP));
+        assert!((f.time - 5.52).abs() < 1e-12, "{}", f.time);
     }
 
     #[test]

@@ -342,12 +342,19 @@ impl Tracks {
                     self.rest_index.push(c);
                 }
             }
+            // The wider gate must not widen what counts as an ambiguous swap (the margin is
+            // a fraction of the gate²): two markers the tracking pass tells apart are told
+            // apart here too, so labels withdrawn where the feet pass come back.
+            let margin = self.labeller.swap_margin;
+            let factor = self.reacquire_factor.max(1.0);
+            self.labeller.swap_margin = margin / (factor * factor);
             let again = self.labeller.label(
                 &self.lost_predicted,
                 &self.rest,
-                gate_m * self.reacquire_factor,
+                gate_m * factor,
                 &mut self.lost_assignment,
             );
+            self.labeller.swap_margin = margin;
             for (a, b) in self.assignment.iter_mut().zip(&self.lost_assignment) {
                 if let Some(r) = *b {
                     *a = Some(self.rest_index[r]);
@@ -374,6 +381,7 @@ impl Tracks {
 
     /// Records a frame's final markers (one per label) as the tracks' history, and moves
     /// the lost labels' estimates with their anchors.
+    #[allow(clippy::needless_range_loop)] // several per-label arrays indexed together
     pub fn observe(&mut self, markers: &[Option<Point3<f64>>]) {
         let n = self.prev.len().min(markers.len());
         for j in 0..n {

@@ -15,12 +15,11 @@ use super::emulator::device::comm_baud;
 use super::link::{Answer, Link};
 use super::reply::AsciiReply;
 use crate::MarkerFrame;
-use crossbeam_channel::{Receiver, Sender, TrySendError};
+use crate::net::reader::{Backoff, ReaderHandle, Shared};
+use crossbeam_channel::{Sender, TrySendError};
 use serialport::SerialPort;
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -193,19 +192,9 @@ pub struct TrackerStats {
     pub text_mode: bool,
 }
 
-struct Shared {
-    stop: AtomicBool,
-    stats: Mutex<TrackerStats>,
-}
-
-/// A connected tracker; frames arrive on [`Tracker::frames`].
-pub struct Tracker {
-    shared: Arc<Shared>,
-    frames: Receiver<MarkerFrame>,
-    labels: Arc<[String]>,
-    rate_hz: f64,
-    thread: Option<JoinHandle<()>>,
-}
+/// A connected tracker; frames arrive on [`Tracker::frames`]; [`Tracker::stop`] sends `TSTOP`
+/// and waits for the reader thread.
+pub type Tracker = ReaderHandle<TrackerStats>;
 
 /// What the handshake learnt.
 struct Session {
@@ -214,7 +203,7 @@ struct Session {
     labels: Option<Vec<String>>,
 }
 
-impl Tracker {
+impl ReaderHandle<TrackerStats> {
     /// Opens `path`, runs the connection sequence and starts streaming on a reader thread.
     pub fn connect(path: &str, cfg: &DriverConfig) -> Result<Tracker, NdiError> {
         let (mut link, session) = open_and_handshake(path, cfg)?;
@@ -229,14 +218,11 @@ impl Tracker {
             reply: "no markers".into(),
         })?;
         let (tx, rx) = crossbeam_channel::bounded(cfg.channel_capacity.max(1));
-        let shared = Arc::new(Shared {
-            stop: AtomicBool::new(false),
-            stats: Mutex::new(TrackerStats {
-                baud: session.baud,
-                connected: true,
-                text_mode,
-                ..Default::default()
-            }),
+        let shared = Shared::new(TrackerStats {
+            baud: session.baud,
+            connected: true,
+            text_mode,
+            ..Default::default()
         });
         let mut reader = Reader {
             link: Some(link),
@@ -273,49 +259,7 @@ impl Tracker {
             .name("ndi-reader".into())
             .spawn(move || reader.run())
             .map_err(NdiError::Io)?;
-        Ok(Tracker {
-            shared,
-            frames: rx,
-            labels,
-            rate_hz,
-            thread: Some(thread),
-        })
-    }
-
-    /// The stream of frames (bounded; the reader never waits for the consumer).
-    pub fn frames(&self) -> &Receiver<MarkerFrame> {
-        &self.frames
-    }
-
-    pub fn labels(&self) -> Arc<[String]> {
-        self.labels.clone()
-    }
-
-    pub fn rate_hz(&self) -> f64 {
-        self.rate_hz
-    }
-
-    pub fn stats(&self) -> TrackerStats {
-        self.shared.stats.lock().map(|s| *s).unwrap_or_default()
-    }
-
-    /// Stops streaming (`TSTOP`) and waits for the reader thread.
-    pub fn stop(mut self) -> TrackerStats {
-        self.shutdown();
-        self.stats()
-    }
-
-    fn shutdown(&mut self) {
-        self.shared.stop.store(true, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for Tracker {
-    fn drop(&mut self) {
-        self.shutdown();
+        Ok(Tracker::new(shared, rx, labels, rate_hz, thread))
     }
 }
 
@@ -524,7 +468,7 @@ struct Reader {
     asm: Assembler,
     data: TrackingData,
     tx: Sender<MarkerFrame>,
-    shared: Arc<Shared>,
+    shared: Arc<Shared<TrackerStats>>,
     text_mode: bool,
     stats: TrackerStats,
     host_frame: u64,
@@ -538,8 +482,8 @@ struct Reader {
 
 impl Reader {
     fn run(&mut self) {
-        let mut backoff = self.cfg.backoff_min;
-        while !self.shared.stop.load(Ordering::SeqCst) {
+        let mut backoff = Backoff::new(self.cfg.backoff_min, self.cfg.backoff_max);
+        while !self.shared.stopping() {
             match self.stream() {
                 Ok(()) => break,
                 Err(_) if !self.cfg.reconnect => break,
@@ -549,9 +493,10 @@ impl Reader {
             self.stats.connected = false;
             self.stats.achieved_hz = 0.0;
             self.share();
+            let lost_at = Instant::now();
             // Reconnect with exponential back-off.
             loop {
-                if self.sleep_unless_stopped(backoff) {
+                if !backoff.wait(&self.shared.stop) {
                     return;
                 }
                 match open_and_handshake(&self.path, &self.cfg) {
@@ -560,32 +505,20 @@ impl Reader {
                         self.stats.reconnects += 1;
                         self.stats.connected = true;
                         self.stats.baud = session.baud;
-                        self.asm.restart_clock();
+                        // The device counts from anew: its frames continue after the time
+                        // the link was down, as a gap.
+                        self.asm.restart_clock(lost_at.elapsed());
                         self.sent.clear();
-                        backoff = self.cfg.backoff_min;
+                        backoff.succeeded();
                         break;
                     }
-                    Err(_) => backoff = (backoff * 2).min(self.cfg.backoff_max),
+                    Err(_) => backoff.failed(),
                 }
             }
         }
         self.stop_tracking();
         self.stats.connected = false;
         self.share();
-    }
-
-    fn sleep_unless_stopped(&self, d: Duration) -> bool {
-        let end = Instant::now() + d;
-        while Instant::now() < end {
-            if self.shared.stop.load(Ordering::SeqCst) {
-                return true;
-            }
-            std::thread::sleep(
-                end.saturating_duration_since(Instant::now())
-                    .min(Duration::from_millis(50)),
-            );
-        }
-        false
     }
 
     fn stop_tracking(&mut self) {
@@ -616,7 +549,7 @@ impl Reader {
     fn stream(&mut self) -> Result<(), NdiError> {
         let mut timeouts = 0;
         loop {
-            if self.shared.stop.load(Ordering::SeqCst) {
+            if self.shared.stopping() {
                 return Ok(());
             }
             while self.sent.len() < self.cfg.in_flight.max(1) {
@@ -735,8 +668,6 @@ impl Reader {
         self.stats.corrupt = self.prior.corrupt + c.corrupt;
         self.stats.resyncs = self.prior.resyncs + c.resyncs;
         self.stats.skipped_bytes = self.prior.skipped_bytes + c.skipped_bytes;
-        if let Ok(mut s) = self.shared.stats.lock() {
-            *s = self.stats;
-        }
+        self.shared.publish(&self.stats);
     }
 }

@@ -1,18 +1,28 @@
 //! What the network sources (Qualisys QTM RT over TCP, OptiTrack NatNet over UDP) share: byte
-//! cursors ([`wire`]), the reader thread with its counters and reconnection ([`stream`]), and
-//! the faults their emulators inject ([`faults`]) and
-//! how the emulators serve ([`serve`]).
+//! cursors ([`wire`]), the reader thread with its counters and reconnection ([`stream`]), the
+//! reader handle and back-off of every streaming driver, the NDI driver's too ([`reader`]), the
+//! faults their emulators inject ([`faults`]) and how the emulators serve ([`serve`]).
 
 pub mod faults;
+pub mod reader;
 pub mod serve;
 pub mod stream;
 pub mod wire;
 
 pub use faults::NetFaults;
+pub use reader::ReaderHandle;
 pub use serve::{EmulatorStats, NetEmulator, Schedule};
 pub use stream::{NetSource, NetStats, StreamConfig};
 
 use std::net::{SocketAddr, ToSocketAddrs};
+
+/// Whether a read failed only because nothing came within the socket's timeout.
+pub(crate) fn is_timeout(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+    )
+}
 
 /// `HOST`, `HOST:PORT` or `IP:PORT` to socket addresses (the default port when none is given).
 pub fn resolve(addr: &str, default_port: u16) -> Result<Vec<SocketAddr>, String> {

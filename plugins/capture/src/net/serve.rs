@@ -1,6 +1,7 @@
 //! What the network emulators share: the frame schedule (the feed's rate, pushed back by
 //! stalls), their counters, and [`NetEmulator`], the handle of the thread that serves them.
 
+use super::faults::{Fault, NetFaults};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -18,6 +19,20 @@ pub struct EmulatorStats {
     /// Frames taken from the feed.
     pub frames: u64,
     pub faults: u64,
+}
+
+impl EmulatorStats {
+    /// Counts a frame taken from the feed, numbered by `counter` (from 1), and returns the
+    /// fault due at it (counted too).
+    pub fn take_frame(&mut self, counter: &mut u32, faults: &NetFaults) -> Fault {
+        *counter = counter.wrapping_add(1);
+        self.frames += 1;
+        let fault = faults.at(u64::from(*counter));
+        if fault != Fault::None {
+            self.faults += 1;
+        }
+        fault
+    }
 }
 
 /// When the next frame of a feed is due; paused, it resumes where it stopped.

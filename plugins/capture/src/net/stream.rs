@@ -4,13 +4,11 @@
 //! stalled, or broke the framing) reconnects with exponential back-off. Errors are kept as one
 //! line each, for the HUD.
 
-use crate::frame::FrameClock;
+use super::reader::{Backoff, LinkClock, ReaderHandle, Shared};
 use crate::{FrameFlags, MarkerFrame};
-use crossbeam_channel::{Receiver, Sender, TrySendError};
+use crossbeam_channel::{Sender, TrySendError};
 use nalgebra::Point3;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// One frame as a session decoded it, before the clock and the labels are applied.
@@ -96,24 +94,13 @@ pub struct NetStats {
     pub last_event: Option<String>,
 }
 
-struct Shared {
-    stop: AtomicBool,
-    stats: Mutex<NetStats>,
-}
-
 /// A network source streaming on its own thread; frames arrive on [`NetSource::frames`].
-pub struct NetSource {
-    shared: Arc<Shared>,
-    frames: Receiver<MarkerFrame>,
-    labels: Arc<[String]>,
-    rate_hz: f64,
-    thread: Option<JoinHandle<()>>,
-}
+pub type NetSource = ReaderHandle<NetStats>;
 
 /// How often the shared statistics are refreshed (they hold strings: not on every frame).
 const SHARE_EVERY: Duration = Duration::from_millis(25);
 
-impl NetSource {
+impl ReaderHandle<NetStats> {
     /// Opens the first session with `connect` (its error is returned) and starts the reader.
     pub(crate) fn start<S: Session>(
         name: &str,
@@ -127,10 +114,7 @@ impl NetSource {
             server: first.server.clone(),
             ..Default::default()
         };
-        let shared = Arc::new(Shared {
-            stop: AtomicBool::new(false),
-            stats: Mutex::new(stats.clone()),
-        });
+        let shared = Shared::new(stats.clone());
         let (labels, rate_hz) = (first.labels.clone(), first.rate_hz);
         let mut reader = Reader {
             session: Some(first.session),
@@ -141,7 +125,7 @@ impl NetSource {
             tx,
             shared: shared.clone(),
             stats,
-            clock: FrameClock::default(),
+            clock: LinkClock::default(),
             host_frame: 0,
             origin: None,
             last_time: 0.0,
@@ -151,54 +135,7 @@ impl NetSource {
         let thread = std::thread::Builder::new()
             .name(name.into())
             .spawn(move || reader.run())?;
-        Ok(NetSource {
-            shared,
-            frames: rx,
-            labels,
-            rate_hz,
-            thread: Some(thread),
-        })
-    }
-
-    /// The stream of frames (bounded; the reader never waits for the consumer).
-    pub fn frames(&self) -> &Receiver<MarkerFrame> {
-        &self.frames
-    }
-
-    pub fn labels(&self) -> Arc<[String]> {
-        self.labels.clone()
-    }
-
-    /// Frame rate the server announced.
-    pub fn rate_hz(&self) -> f64 {
-        self.rate_hz
-    }
-
-    pub fn stats(&self) -> NetStats {
-        self.shared
-            .stats
-            .lock()
-            .map(|s| s.clone())
-            .unwrap_or_default()
-    }
-
-    /// Stops the reader (the session says goodbye) and returns the final statistics.
-    pub fn stop(mut self) -> NetStats {
-        self.shutdown();
-        self.stats()
-    }
-
-    fn shutdown(&mut self) {
-        self.shared.stop.store(true, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for NetSource {
-    fn drop(&mut self) {
-        self.shutdown();
+        Ok(NetSource::new(shared, rx, labels, rate_hz, thread))
     }
 }
 
@@ -209,9 +146,9 @@ struct Reader<S: Session> {
     labels: Arc<[String]>,
     rate_hz: f64,
     tx: Sender<MarkerFrame>,
-    shared: Arc<Shared>,
+    shared: Arc<Shared<NetStats>>,
     stats: NetStats,
-    clock: FrameClock,
+    clock: LinkClock,
     host_frame: u64,
     /// Server time of the stream's time zero.
     origin: Option<f64>,
@@ -222,8 +159,9 @@ struct Reader<S: Session> {
 
 impl<S: Session> Reader<S> {
     fn run(&mut self) {
-        let mut backoff = self.cfg.backoff_min;
-        while !self.shared.stop.load(Ordering::SeqCst) {
+        let mut backoff = Backoff::new(self.cfg.backoff_min, self.cfg.backoff_max);
+        let mut lost_at = Instant::now();
+        while !self.shared.stopping() {
             if let Some(session) = self.session.as_mut() {
                 match session.poll(&mut self.stats) {
                     Ok(Some(sample)) => self.publish(sample),
@@ -231,6 +169,7 @@ impl<S: Session> Reader<S> {
                     Err(e) => {
                         session.close();
                         self.session = None;
+                        lost_at = Instant::now();
                         self.stats.connected = false;
                         self.stats.achieved_hz = 0.0;
                         self.stats.last_error = Some(e.to_string());
@@ -241,7 +180,7 @@ impl<S: Session> Reader<S> {
                     }
                 }
             } else {
-                if self.sleep_unless_stopped(backoff) {
+                if !backoff.wait(&self.shared.stop) {
                     break;
                 }
                 match (self.connect)() {
@@ -250,8 +189,8 @@ impl<S: Session> Reader<S> {
                         self.stats.server = c.server;
                         self.stats.reconnects += 1;
                         self.stats.connected = true;
-                        self.clock.restart();
-                        backoff = self.cfg.backoff_min;
+                        self.clock.reconnected(lost_at.elapsed(), self.rate_hz);
+                        backoff.succeeded();
                     }
                     Ok(mut c) => {
                         c.session.close();
@@ -261,11 +200,11 @@ impl<S: Session> Reader<S> {
                             c.labels.join(", "),
                             self.labels.len()
                         ));
-                        backoff = (backoff * 2).min(self.cfg.backoff_max);
+                        backoff.failed();
                     }
                     Err(e) => {
                         self.stats.last_error = Some(e.to_string());
-                        backoff = (backoff * 2).min(self.cfg.backoff_max);
+                        backoff.failed();
                     }
                 }
                 self.share();
@@ -279,20 +218,6 @@ impl<S: Session> Reader<S> {
         }
         self.stats.connected = false;
         self.share();
-    }
-
-    fn sleep_unless_stopped(&self, d: Duration) -> bool {
-        let end = Instant::now() + d;
-        while Instant::now() < end {
-            if self.shared.stop.load(Ordering::SeqCst) {
-                return true;
-            }
-            std::thread::sleep(
-                end.saturating_duration_since(Instant::now())
-                    .min(Duration::from_millis(20)),
-            );
-        }
-        false
     }
 
     fn publish(&mut self, s: Sample) {
@@ -341,8 +266,6 @@ impl<S: Session> Reader<S> {
 
     fn share(&mut self) {
         self.shared_at = Instant::now();
-        if let Ok(mut s) = self.shared.stats.lock() {
-            s.clone_from(&self.stats);
-        }
+        self.shared.publish(&self.stats);
     }
 }

@@ -15,8 +15,8 @@ use super::xml::{XmlError, parse_parameters};
 use crate::FrameFlags;
 use crate::files::{Axis, Conversion, LabAxes, LengthUnit};
 use crate::ndi::labelling::Tracks;
-use crate::net::resolve;
 use crate::net::stream::{Connected, NetSource, NetStats, Sample, Session, StreamConfig};
+use crate::net::{is_timeout, resolve};
 use nalgebra::Point3;
 use std::io::Write;
 use std::net::{SocketAddr, TcpStream};
@@ -262,13 +262,6 @@ impl Handshake {
             }
         }
     }
-}
-
-fn is_timeout(e: &std::io::Error) -> bool {
-    matches!(
-        e.kind(),
-        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-    )
 }
 
 /// QTM's event numbers, named.

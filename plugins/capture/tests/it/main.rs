@@ -2,6 +2,7 @@
 mod files;
 mod natnet;
 mod ndi_golden;
+mod net_common;
 mod net_fuzz;
 mod plates;
 mod qtm;

@@ -1,19 +1,15 @@
 //! The NatNet client against the NatNet emulator over UDP loopback (NatNet 3.1, 4.0, 4.1), and
 //! the PyPI `natnet` client against the emulator.
 
-use bip_capture::MarkerFrame;
+use super::net_common::{N, RATE, assert_marker, assert_pattern, pattern, python_client, take};
 use bip_capture::files::{Conversion, LabAxes, LengthUnit};
 use bip_capture::natnet::emulator::{self, NatNetEmulatorConfig, SET};
 use bip_capture::natnet::{NatNetConfig, NatNetError, Version, connect};
-use bip_capture::ndi::emulator::PatternFeed;
-use bip_capture::net::{NetEmulator, NetSource};
-use std::time::{Duration, Instant};
-
-const N: usize = 13;
-const RATE: f64 = 200.0;
+use bip_capture::net::NetEmulator;
+use std::time::Duration;
 
 fn start(cfg: impl FnOnce(&mut NatNetEmulatorConfig)) -> NetEmulator {
-    let mut c = NatNetEmulatorConfig::new(Box::new(PatternFeed::new(N, RATE)));
+    let mut c = NatNetEmulatorConfig::new(Box::new(pattern()));
     cfg(&mut c);
     emulator::spawn("127.0.0.1:0", c).expect("bind on loopback")
 }
@@ -21,35 +17,6 @@ fn start(cfg: impl FnOnce(&mut NatNetEmulatorConfig)) -> NetEmulator {
 /// The default 1 s stall timeout: long enough for a loaded machine not to see false stalls.
 fn client_cfg() -> NatNetConfig {
     NatNetConfig::default()
-}
-
-fn take(src: &NetSource, n: usize, within: Duration) -> Vec<MarkerFrame> {
-    let end = Instant::now() + within;
-    let mut got = Vec::new();
-    while got.len() < n && Instant::now() < end {
-        if let Ok(f) = src.frames().recv_timeout(Duration::from_millis(50)) {
-            got.push(f);
-        }
-    }
-    got
-}
-
-/// Every frame equals the pattern's (emulator frame `k` = pattern frame `k-1`).
-fn assert_pattern(frames: &[MarkerFrame]) {
-    let pattern = PatternFeed::new(N, RATE);
-    for f in frames {
-        let want = pattern.frame(f.frame_no - 1);
-        assert_eq!(f.labels, want.labels);
-        for (i, (g, w)) in f.markers.iter().zip(&want.markers).enumerate() {
-            match (g, w) {
-                (Some(g), Some(w)) => {
-                    assert!((g - w).norm() < 1e-6, "frame {} marker {i}", f.frame_no)
-                }
-                (None, None) => {}
-                _ => panic!("frame {} marker {i}: {g:?} vs {w:?}", f.frame_no),
-            }
-        }
-    }
 }
 
 #[test]
@@ -158,21 +125,13 @@ fn a_pypi_natnet_client_reads_the_emulator() {
     }
     for version in [Version { major: 3, minor: 1 }, Version::V4_1] {
         let emu = start(|c| c.version = version);
-        let script = crate::package_dir().join("tests/natnet/read_emulator.py");
-        let out = std::process::Command::new("python3")
-            .arg(script)
-            .arg(emu.addr().port().to_string())
-            .arg("60")
-            .output()
-            .expect("run python3");
-        assert!(
-            out.status.success(),
-            "natnet (NatNet {version}) failed: {}",
-            String::from_utf8_lossy(&out.stderr)
+        let v = python_client(
+            "natnet/read_emulator.py",
+            emu.addr().port(),
+            &format!("natnet (NatNet {version})"),
         );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
         assert_eq!(v["version"].as_str(), Some(version.to_string().as_str()));
-        let pattern = PatternFeed::new(N, RATE);
+        let pattern = pattern();
         let labels: Vec<String> = pattern.frame(0).labels.to_vec();
         let set: Vec<String> = serde_json::from_value(v["sets"][SET].clone()).expect("labels");
         assert_eq!(set, labels);
@@ -186,21 +145,11 @@ fn a_pypi_natnet_client_reads_the_emulator() {
             assert_eq!(got.len(), N);
             let occluded: Vec<(u64, u64)> = serde_json::from_value(f["occluded"].clone()).unwrap();
             for (i, (g, w)) in got.iter().zip(&want.markers).enumerate() {
-                match w {
-                    None => {
-                        assert!(g.is_null(), "frame {no}");
-                        assert!(
-                            occluded.contains(&(2, i as u64 + 1)),
-                            "frame {no}: {occluded:?}"
-                        );
-                    }
-                    Some(p) => {
-                        let e = lab.to_lab(p);
-                        for c in 0..3 {
-                            let g = g[c].as_f64().expect("coordinate");
-                            assert!((g - e[c]).abs() < 1e-6, "frame {no}: {g} vs {}", e[c]);
-                        }
-                    }
+                if assert_marker(g, *w, &lab, 1e-6, no) {
+                    assert!(
+                        occluded.contains(&(2, i as u64 + 1)),
+                        "frame {no}: {occluded:?}"
+                    );
                 }
             }
         }

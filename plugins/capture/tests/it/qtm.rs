@@ -1,20 +1,18 @@
 //! The QTM RT client against the QTM emulator over TCP loopback, and the official Qualisys
 //! SDK (`qtm-rt`) against the emulator.
 
+use super::net_common::{N, RATE, assert_marker, assert_pattern, pattern, python_client, take};
 use bip_capture::MarkerFrame;
 use bip_capture::files::{Conversion, LabAxes, LengthUnit};
-use bip_capture::ndi::emulator::{PatternFeed, VecFeed};
-use bip_capture::net::{NetEmulator, NetSource};
+use bip_capture::ndi::emulator::VecFeed;
+use bip_capture::net::NetEmulator;
 use bip_capture::qtm::emulator::{self, QtmEmulatorConfig};
 use bip_capture::qtm::{QtmConfig, QtmError, Stream3d, connect};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-const N: usize = 13;
-const RATE: f64 = 200.0;
-
 fn start(cfg: impl FnOnce(&mut QtmEmulatorConfig)) -> NetEmulator {
-    let mut c = QtmEmulatorConfig::new(Box::new(PatternFeed::new(N, RATE)));
+    let mut c = QtmEmulatorConfig::new(Box::new(pattern()));
     cfg(&mut c);
     emulator::spawn("127.0.0.1:0", c).expect("listen on loopback")
 }
@@ -24,38 +22,6 @@ fn client_cfg() -> QtmConfig {
     QtmConfig {
         stall_timeout: Duration::from_millis(500),
         ..QtmConfig::default()
-    }
-}
-
-/// Frames until `n` arrived or `within` passed.
-fn take(src: &NetSource, n: usize, within: Duration) -> Vec<MarkerFrame> {
-    let end = Instant::now() + within;
-    let mut got = Vec::new();
-    while got.len() < n && Instant::now() < end {
-        if let Ok(f) = src.frames().recv_timeout(Duration::from_millis(50)) {
-            got.push(f);
-        }
-    }
-    got
-}
-
-/// Every received frame equals the pattern's frame (emulator frame `k` = pattern frame `k-1`).
-fn assert_pattern(frames: &[MarkerFrame]) {
-    let pattern = PatternFeed::new(N, RATE);
-    for f in frames {
-        let want = pattern.frame(f.frame_no - 1);
-        assert_eq!(f.labels, want.labels);
-        for (i, (g, w)) in f.markers.iter().zip(&want.markers).enumerate() {
-            match (g, w) {
-                (Some(g), Some(w)) => assert!(
-                    (g - w).norm() < 1e-6,
-                    "frame {} marker {i}: {g} vs {w}",
-                    f.frame_no
-                ),
-                (None, None) => {}
-                _ => panic!("frame {} marker {i}: {g:?} vs {w:?}", f.frame_no),
-            }
-        }
     }
 }
 
@@ -116,9 +82,14 @@ fn reconnects_after_the_emulator_drops_the_connection() {
     let s = src.stats();
     assert!(s.reconnects >= 2, "{s:?}");
     assert!(emu.stats().connections >= 3);
-    // The feed waits while nobody streams: only the frame whose turn closed the link is lost.
+    // The feed waits while nobody streams: only the frames in flight when the link closed are
+    // lost, and every one is counted (the server's numbers continue across the sessions).
     assert!(frames.windows(2).all(|w| w[1].frame_no > w[0].frame_no));
-    assert!(s.dropped <= s.reconnects, "{s:?}");
+    let missing: u64 = frames
+        .windows(2)
+        .map(|w| w[1].frame_no - w[0].frame_no - 1)
+        .sum();
+    assert!(missing <= s.dropped, "{missing} missing: {s:?}");
     assert!(s.last_error.unwrap_or_default().contains("closed"));
 }
 
@@ -205,20 +176,8 @@ fn the_official_python_sdk_reads_the_emulator() {
         return;
     }
     let emu = start(|_| {});
-    let script = crate::package_dir().join("tests/qtm_rt/read_emulator.py");
-    let out = std::process::Command::new("python3")
-        .arg(script)
-        .arg(emu.addr().port().to_string())
-        .arg("60")
-        .output()
-        .expect("run python3");
-    assert!(
-        out.status.success(),
-        "qtm-rt failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json from the script");
-    let pattern = PatternFeed::new(N, RATE);
+    let v = python_client("qtm_rt/read_emulator.py", emu.addr().port(), "qtm-rt");
+    let pattern = pattern();
     let labels: Vec<&str> = v["labels"]
         .as_array()
         .expect("labels")
@@ -247,19 +206,7 @@ fn the_official_python_sdk_reads_the_emulator() {
         let got = f["markers"].as_array().expect("markers");
         assert_eq!(got.len(), N);
         for (g, w) in got.iter().zip(&want.markers) {
-            match w {
-                None => {
-                    assert!(g.is_null(), "frame {no}: a hidden marker was sent as {g}");
-                    hidden_seen = true;
-                }
-                Some(p) => {
-                    let e = lab.to_lab(p);
-                    for c in 0..3 {
-                        let g = g[c].as_f64().expect("coordinate");
-                        assert!((g - e[c]).abs() < 1e-3, "frame {no}: {g} vs {}", e[c]);
-                    }
-                }
-            }
+            hidden_seen |= assert_marker(g, *w, &lab, 1e-3, no);
         }
     }
     assert!(hidden_seen || frames.len() < 50);
