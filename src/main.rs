@@ -43,8 +43,10 @@ enum Command {
     Dynamics(cli::dynamics::DynamicsArgs),
     /// A virtual NDI tracker on a pseudo-terminal or serial port.
     Emulate(cli::serial::EmulateArgs),
-    /// Record a live device to C3D (through a crash-safe journal).
+    /// Record a live source (NDI, QTM, NatNet, a replay) to C3D (through a crash-safe journal).
     Record(cli::serial::RecordArgs),
+    /// Measure a live source's camera-to-lab transform from markers on the floor (for `--lab`).
+    Floor(cli::serial::FloorArgs),
     /// Turn the journal of an interrupted recording into a C3D file.
     Recover(cli::files::RecoverArgs),
     /// Describe a recording (header, rate, units, labels, missing markers, events).
@@ -72,6 +74,7 @@ fn main() -> ExitCode {
         Some(Command::Dynamics(a)) => cli::dynamics::run(a),
         Some(Command::Emulate(a)) => cli::serial::emulate(a),
         Some(Command::Record(a)) => cli::serial::record(a),
+        Some(Command::Floor(a)) => cli::serial::floor(a),
         Some(Command::Recover(a)) => cli::files::recover(a),
         Some(Command::Inspect(a)) => cli::files::inspect(a),
         Some(Command::Convert(a)) => cli::files::convert(a),

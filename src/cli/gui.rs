@@ -4,8 +4,9 @@
 //! exits. Without a display the commands say so and point to `run --headless`.
 
 use super::{CliError, CliResult};
+use crate::pipeline::lab::LabTransform;
 use crate::pipeline::simulation::{DynamicsSettings, GainsPreset};
-use crate::pipeline::source::SourceSpec;
+use crate::pipeline::source::{FrameOptions, Input, Labelling, SourceSpec};
 use bip_capture::synthetic::SubjectConfig;
 use bip_model::{LimitSet, MarkerSet, Model};
 use bip_posture::{DimensionMode, SolverConfig};
@@ -36,9 +37,13 @@ pub enum SourceKind {
 /// Marker set and solver settings, shared by the window and `run --headless`.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct SolveOptions {
-    /// Marker set: `report13`, `all19` or a marker-set RON file.
-    #[arg(long, default_value = "report13")]
-    pub markers: String,
+    /// Marker set: `report13`, `all19`, a lab protocol (`plug-in-gait`, `opensim-gait2354`,
+    /// `joint-centres`) or a marker-set RON file (default: the subject's, else report13).
+    #[arg(long)]
+    pub markers: Option<String>,
+    /// Subject file from `bipmirror calibrate` (dimensions held fixed, marker offsets).
+    #[arg(long, value_name = "SUBJECT.ron")]
+    pub subject: Option<PathBuf>,
     /// How the body dimensions q22..q25 are obtained.
     #[arg(long, value_enum, default_value_t)]
     pub dims: DimsArg,
@@ -54,13 +59,6 @@ pub struct SolveOptions {
 }
 
 impl SolveOptions {
-    pub fn marker_set(&self, model: &Model) -> Result<MarkerSet, CliError> {
-        match MarkerSet::builtin(&self.markers, model) {
-            Some(set) => Ok(set),
-            None => Ok(MarkerSet::load(&self.markers, model)?),
-        }
-    }
-
     pub fn solver_config(&self) -> Result<SolverConfig, CliError> {
         let mut cfg = SolverConfig {
             dims: match self.dims {
@@ -84,9 +82,21 @@ impl SolveOptions {
     }
 }
 
-/// The live source and its solver settings.
-#[derive(clap::Args, Clone, Debug, Default)]
-pub struct SourceArgs {
+/// How markers get their labels (command-line form of [`Labelling`]).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LabellingArg {
+    /// The source's labels (NDI tool markers by index, QTM's trajectories, NatNet's set).
+    #[default]
+    Source,
+    /// Every marker by prediction from the previous frames, within `--gate-mm` (NDI's strays
+    /// and QTM's unlabelled markers included).
+    Predict,
+}
+
+/// Where live frames come from and what is done to them (`live`, `run --headless`, `record`,
+/// `floor`).
+#[derive(clap::Args, Clone, Debug)]
+pub struct InputArgs {
     /// Where frames come from.
     #[arg(long, value_enum, default_value_t)]
     pub source: SourceKind,
@@ -105,46 +115,158 @@ pub struct SourceArgs {
     /// Speed of `--replay` (1 = the recording's own rate).
     #[arg(long, default_value_t = 1.0)]
     pub replay_speed: f64,
+    /// Names of the stream's markers in order, comma-separated (replacing the source's, e.g.
+    /// NDI's T01...).
+    #[arg(long, value_delimiter = ',')]
+    pub labels: Option<Vec<String>>,
+    /// How markers get their labels.
+    #[arg(long, value_enum, default_value_t)]
+    pub labelling: LabellingArg,
+    /// Gate of `--labelling predict` (mm): farther from every prediction, a marker is a ghost.
+    #[arg(long, default_value_t = 50.0)]
+    pub gate_mm: f64,
+    /// Camera-to-lab transform applied to every frame (from `bipmirror floor`).
+    #[arg(long, value_name = "LAB.ron")]
+    pub lab: Option<PathBuf>,
+    /// Frame rate of an NDI tracker that does not report it (Hz).
+    #[arg(long)]
+    pub device_rate: Option<f64>,
+    /// Reset an NDI tracker by a NUL byte instead of a line BREAK (ptys, where a BREAK does
+    /// not travel).
+    #[arg(long)]
+    pub nul_reset: bool,
     /// Standard deviation of the noise on the synthetic markers (mm).
     #[arg(long, default_value_t = 0.5)]
     pub noise_mm: f64,
     /// Walking speed of the synthetic subject (m/s).
     #[arg(long, default_value_t = 1.2)]
     pub speed: f64,
-    #[command(flatten)]
-    pub solve: SolveOptions,
 }
 
-impl SourceArgs {
-    /// The source, model, marker set and solver settings these arguments describe.
-    pub fn resolve(&self) -> Result<(SourceSpec, Arc<Model>, MarkerSet, SolverConfig), CliError> {
-        let model = Model::bip2000();
-        let set = self.solve.marker_set(&model)?;
-        let cfg = self.solve.solver_config()?;
+impl Default for InputArgs {
+    fn default() -> Self {
+        InputArgs {
+            source: SourceKind::default(),
+            port: None,
+            qtm: None,
+            natnet: None,
+            replay: None,
+            replay_speed: 1.0,
+            labels: None,
+            labelling: LabellingArg::default(),
+            gate_mm: 50.0,
+            lab: None,
+            device_rate: None,
+            nul_reset: false,
+            noise_mm: 0.5,
+            speed: 1.2,
+        }
+    }
+}
+
+impl InputArgs {
+    /// The source these arguments describe (no subject: that is the solver's).
+    pub fn spec(&self) -> Result<SourceSpec, CliError> {
         let subject = SubjectConfig {
             speed_mps: self.speed,
             noise_std_m: self.noise_mm / 1000.0,
             duration_s: 24.0 * 3600.0,
             ..SubjectConfig::default()
         };
-        let spec = if let Some(port) = &self.port {
-            SourceSpec::Device { port: port.clone() }
+        let input = if let Some(port) = &self.port {
+            Input::Device {
+                port: port.clone(),
+                rate_hz: self.device_rate,
+                nul_reset: self.nul_reset,
+            }
         } else if let Some(addr) = &self.qtm {
-            SourceSpec::Qtm { addr: addr.clone() }
+            Input::Qtm { addr: addr.clone() }
         } else if let Some(addr) = &self.natnet {
-            SourceSpec::NatNet { addr: addr.clone() }
+            Input::NatNet { addr: addr.clone() }
         } else if let Some(path) = &self.replay {
-            SourceSpec::Replay {
+            Input::Replay {
                 path: path.clone(),
                 speed: self.replay_speed,
             }
         } else {
             match self.source {
-                SourceKind::Emulated => SourceSpec::Emulated(subject),
-                SourceKind::Synthetic => SourceSpec::Synthetic(subject),
+                SourceKind::Emulated => Input::Emulated(subject),
+                SourceKind::Synthetic => Input::Synthetic(subject),
             }
         };
+        if self.labelling == LabellingArg::Predict
+            && !(self.gate_mm.is_finite() && self.gate_mm > 0.0)
+        {
+            return Err(
+                format!("--gate-mm must be a positive length, got {}", self.gate_mm).into(),
+            );
+        }
+        let frames = FrameOptions {
+            labels: self.labels.clone(),
+            labelling: match self.labelling {
+                LabellingArg::Source => Labelling::Source,
+                LabellingArg::Predict => Labelling::Predict {
+                    gate_m: self.gate_mm / 1000.0,
+                },
+            },
+            lab: self.lab.as_deref().map(LabTransform::load).transpose()?,
+        };
+        Ok(SourceSpec {
+            input,
+            frames,
+            subject_dims: None,
+        })
+    }
+}
+
+/// The live source and its solver settings.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct SourceArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    #[command(flatten)]
+    pub solve: SolveOptions,
+}
+
+impl SourceArgs {
+    /// The source, model, marker set and solver settings these arguments describe; with
+    /// `--subject`, the set carries the subject's marker offsets and the source its dimensions.
+    pub fn resolve(&self) -> Result<(SourceSpec, Arc<Model>, MarkerSet, SolverConfig), CliError> {
+        let model = Model::bip2000();
+        let subject = self
+            .solve
+            .subject
+            .as_deref()
+            .map(bip_posture::Subject::load)
+            .transpose()?;
+        let mut set = match (&subject, self.solve.markers.as_deref()) {
+            (_, Some(name)) => marker_set(name, &model)?,
+            (Some(s), None) => marker_set(&s.marker_set, &model)?,
+            (None, None) => MarkerSet::report13(&model),
+        };
+        let cfg = self.solve.solver_config()?;
+        let mut spec = self.input.spec()?;
+        if let Some(s) = &subject {
+            let (applied, unknown) = s.apply(&set);
+            if !unknown.is_empty() {
+                eprintln!(
+                    "note: subject markers not in set {}: {}",
+                    set.name(),
+                    unknown.join(" ")
+                );
+            }
+            set = applied;
+            spec.subject_dims = Some(s.dims);
+        }
         Ok((spec, model, set, cfg))
+    }
+}
+
+/// A built-in marker set by name, else a marker-set file.
+fn marker_set(name: &str, model: &Model) -> Result<MarkerSet, CliError> {
+    match MarkerSet::builtin(name, model) {
+        Some(set) => Ok(set),
+        None => Ok(MarkerSet::load(name, model)?),
     }
 }
 
@@ -265,12 +387,17 @@ pub fn live(a: LiveArgs) -> CliResult {
 pub fn view(a: ViewArgs) -> CliResult {
     #[cfg(feature = "gui")]
     return window(&a.screenshot, || {
+        if a.solve.subject.is_some() {
+            return Err(
+                "--subject is for live sources (`live`, `run --headless`); a recording is solved with a subject by `bipmirror solve FILE --subject SUBJECT.ron`".into(),
+            );
+        }
         let model = Model::bip2000();
         let (recording, set, cfg, dynamics) = if crate::app::save::is_session(&a.file) {
             crate::app::save::open_session(&a.file, &model)?
         } else {
             let recording = bip_capture::files::read(&a.file, &Default::default())?;
-            let set = a.solve.marker_set(&model)?;
+            let set = marker_set(a.solve.markers.as_deref().unwrap_or("report13"), &model)?;
             (
                 recording,
                 set,

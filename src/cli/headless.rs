@@ -39,6 +39,9 @@ struct RunReport {
     frames_stored: usize,
     dropped: u64,
     corrupt: u64,
+    /// Times the source was lost and joined again, and why it was last lost.
+    reconnects: u64,
+    last_error: Option<String>,
     not_converged: u64,
     latency_p50_us: f64,
     latency_p99_us: f64,
@@ -128,6 +131,8 @@ pub fn run(a: RunArgs) -> CliResult {
         frames_stored: stored,
         dropped: counters.lost(),
         corrupt: counters.corrupt.load(load),
+        reconnects: counters.reconnects.load(load),
+        last_error: counters.last_error(),
         not_converged: stats.not_converged,
         latency_p50_us: stats.latency.quantile(0.5),
         latency_p99_us: stats.latency.quantile(0.99),
@@ -176,6 +181,13 @@ fn print_report(r: &RunReport) {
         "frames            {} received, {} solved, {} stored, {} dropped, {} corrupt, {} not converged",
         r.frames_received, r.frames_solved, r.frames_stored, r.dropped, r.corrupt, r.not_converged
     );
+    if r.reconnects > 0 {
+        println!(
+            "reconnects        {} (last lost: {})",
+            r.reconnects,
+            r.last_error.as_deref().unwrap_or("no reason given")
+        );
+    }
     println!(
         "latency           p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs (arrival → posture)",
         r.latency_p50_us, r.latency_p99_us, r.latency_max_us

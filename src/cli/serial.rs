@@ -1,13 +1,18 @@
 //! `bipmirror emulate` (a virtual NDI tracker, or with `--qtm` / `--natnet` a Qualisys QTM or
-//! OptiTrack Motive server on the network) and `bipmirror record` (a live device to C3D).
+//! OptiTrack Motive server on the network), `bipmirror record` (any live source to C3D) and
+//! `bipmirror floor` (the camera-to-lab transform of any live source, from floor markers).
 
 use super::CliResult;
+use super::gui::InputArgs;
+use crate::pipeline::lab::{LabError, LabTransform};
+use crate::pipeline::source::{Source, SourceCounters};
+use bip_capture::ndi::Emulator;
 use bip_capture::ndi::emulator::{
     Delivery, EmulatorConfig, Faults, FrameFeed, IterFeed, MarkerMode, PaddedFeed, VecFeed,
 };
-use bip_capture::ndi::{DriverConfig, Emulator, LabelMode, ResetOp, Tracker};
 use bip_capture::recorder::Recorder;
 use bip_capture::synthetic::{Subject, SubjectConfig};
+use bip_model::Model;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -74,30 +79,40 @@ pub struct EmulateArgs {
 
 #[derive(clap::Args)]
 pub struct RecordArgs {
-    /// Serial device of the tracker (e.g. /dev/ttyUSB0, or the path `emulate --pty` printed).
-    #[arg(long)]
-    port: String,
+    /// The source: `--port PATH` (an NDI tracker), `--qtm HOST`, `--natnet HOST`, `--replay
+    /// FILE`, or the built-in emulated subject; with the labels, labelling and lab transform
+    /// of every live source.
+    #[command(flatten)]
+    input: InputArgs,
     /// Output C3D file.
     #[arg(short, long)]
     output: PathBuf,
     /// Record for this long (default: until Enter is pressed or stdin closes).
     #[arg(long)]
     seconds: Option<f64>,
-    /// Labels of the tool's markers in index order, comma-separated (default: the device's, else T01...).
-    #[arg(long, value_delimiter = ',')]
-    labels: Option<Vec<String>>,
-    /// Label stray markers by prediction with this gate (m) instead of trusting the device.
-    #[arg(long)]
-    predict_gate: Option<f64>,
-    /// Device frame rate (Hz) when the device does not report it.
-    #[arg(long)]
-    rate: Option<f64>,
-    /// Reset by sending a NUL byte instead of a line BREAK (ptys, where a BREAK does not travel).
-    #[arg(long)]
-    nul_reset: bool,
     /// Print the final statistics as JSON on stdout.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(clap::Args)]
+pub struct FloorArgs {
+    /// The source whose frame is calibrated (any live source; `--lab` is ignored).
+    #[command(flatten)]
+    input: InputArgs,
+    /// Labels of the floor markers: the lab's origin, one ahead on the walking direction, one
+    /// on its left, then any more lying on the floor.
+    #[arg(long, value_delimiter = ',', required = true, num_args = 1..)]
+    floor: Vec<String>,
+    /// Seconds of frames averaged.
+    #[arg(long, default_value_t = 2.0)]
+    seconds: f64,
+    /// Radius of the floor markers (mm): their centres sit this high above the floor.
+    #[arg(long, default_value_t = 0.0)]
+    marker_radius_mm: f64,
+    /// Where to save the transform (RON), for `--lab` of every source.
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 fn feed(a: &EmulateArgs) -> Result<Box<dyn FrameFeed>, Box<dyn std::error::Error>> {
@@ -222,20 +237,6 @@ pub fn emulate(a: EmulateArgs) -> CliResult {
 }
 
 pub fn record(a: RecordArgs) -> CliResult {
-    let cfg =
-        DriverConfig {
-            labels: a.labels.clone(),
-            frame_rate_hz: a.rate,
-            label_mode: a.predict_gate.map_or(LabelMode::Identity, |gate_m| {
-                LabelMode::Prediction { gate_m }
-            }),
-            reset: if a.nul_reset {
-                ResetOp::NulByte
-            } else {
-                DriverConfig::default().reset
-            },
-            ..DriverConfig::default()
-        };
     if bip_capture::files::Format::from_path(&a.output) != Some(bip_capture::files::Format::C3d) {
         return Err(format!(
             "-o {}: the recording is written as C3D (.c3d)",
@@ -243,14 +244,12 @@ pub fn record(a: RecordArgs) -> CliResult {
         )
         .into());
     }
-    let tracker = Tracker::connect(&a.port, &cfg)?;
-    let labels = tracker.labels();
+    let source = Source::open(a.input.spec()?, Model::bip2000())?;
     eprintln!(
-        "connected to {}: {} markers at {} Hz, {} baud",
-        a.port,
-        labels.len(),
-        tracker.rate_hz(),
-        tracker.stats().baud
+        "connected to {}: {} markers at {} Hz",
+        source.name,
+        source.labels.len(),
+        source.rate_hz
     );
     let stop = Arc::new(AtomicBool::new(false));
     if a.seconds.is_none() {
@@ -265,36 +264,37 @@ pub fn record(a: RecordArgs) -> CliResult {
     // Frames go to a crash-safe journal as they arrive; the C3D is written when recording stops
     // (after a crash: `bipmirror recover JOURNAL`).
     let journal = a.output.with_extension("journal");
-    let mut rec = Recorder::create(&journal, labels, tracker.rate_hz())?;
+    let mut rec = Recorder::create(&journal, source.labels.clone(), source.rate_hz)?;
     eprintln!("journal: {}", journal.display());
+    let (name, counters) = (source.name.clone(), source.counters.clone());
     let start = Instant::now();
     let bar = indicatif::ProgressBar::new_spinner();
     let mut failure = None;
     while !stop.load(Ordering::SeqCst)
         && a.seconds.is_none_or(|s| start.elapsed().as_secs_f64() < s)
     {
-        let Ok(f) = tracker.frames().recv_timeout(Duration::from_millis(100)) else {
+        let Ok(arrival) = source.rx.recv_timeout(Duration::from_millis(100)) else {
             continue;
         };
-        if let Err(e) = rec.push(&f) {
+        if let Err(e) = rec.push(&arrival.frame) {
             // A full disk or a failed write stops the recording; what was written is kept.
             failure = Some(e);
             break;
         }
         if rec.frames() % 100 == 0 {
-            let s = tracker.stats();
             bar.set_message(format!(
-                "{} frames, {:.0} /s, {} dropped",
-                s.frames, s.achieved_hz, s.dropped
+                "{} frames, {} lost, {} reconnects",
+                rec.frames(),
+                counters.lost(),
+                counters.reconnects.load(Ordering::Relaxed)
             ));
             bar.tick();
         }
     }
-    let frames = tracker.frames().clone();
-    let stats = tracker.stop();
-    // Frames the reader delivered before it stopped are recorded too.
+    // Frames the source delivered before it stopped are recorded too.
+    let rest = source.stop();
     if failure.is_none()
-        && let Err(e) = frames.try_iter().try_for_each(|f| rec.push(&f))
+        && let Err(e) = rest.try_iter().try_for_each(|f| rec.push(&f.frame))
     {
         failure = Some(e);
     }
@@ -309,21 +309,21 @@ pub fn record(a: RecordArgs) -> CliResult {
             journal.display()
         )
     })?;
+    let stats = SourceReport::of(name, &counters);
     eprintln!(
-        "{} frames to {} ({} gap frames; driver: {} dropped, {} corrupt, {} resyncs, {} reconnects)",
+        "{} frames to {} ({} gap frames; source: {} lost before the recorder, {} corrupt, {} reconnects)",
         summary.frames,
         a.output.display(),
         summary.gap_frames,
-        stats.dropped,
+        stats.lost,
         stats.corrupt,
-        stats.resyncs,
         stats.reconnects
     );
     if a.json {
         println!(
             "{}",
             serde_json::to_string_pretty(
-                &serde_json::json!({ "driver": stats, "recording": summary })
+                &serde_json::json!({ "source": stats, "recording": summary })
             )?
         );
     }
@@ -331,4 +331,99 @@ pub fn record(a: RecordArgs) -> CliResult {
         Some(e) => Err(format!("recording stopped: {e} (the frames before were kept)").into()),
         None => Ok(()),
     }
+}
+
+/// A source's final counts, as `record --json` prints them.
+#[derive(serde::Serialize)]
+struct SourceReport {
+    name: String,
+    frames: u64,
+    /// Lost anywhere before the recorder: frame-number gaps, full queues.
+    lost: u64,
+    corrupt: u64,
+    reconnects: u64,
+}
+
+impl SourceReport {
+    fn of(name: String, c: &SourceCounters) -> Self {
+        SourceReport {
+            name,
+            frames: c.frames.load(Ordering::Relaxed),
+            lost: c.lost(),
+            corrupt: c.corrupt.load(Ordering::Relaxed),
+            reconnects: c.reconnects.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// `bipmirror floor`: the camera-to-lab transform from markers laid on the floor, averaged
+/// over `--seconds` of frames of any live source, saved for `--lab`.
+pub fn floor(a: FloorArgs) -> CliResult {
+    if !(a.seconds.is_finite() && a.seconds > 0.0) {
+        return Err(format!("--seconds must be a positive number, got {}", a.seconds).into());
+    }
+    if !(a.marker_radius_mm.is_finite() && a.marker_radius_mm >= 0.0) {
+        return Err(format!(
+            "--marker-radius-mm must be a length ≥ 0, got {}",
+            a.marker_radius_mm
+        )
+        .into());
+    }
+    let mut spec = a.input.spec()?;
+    spec.frames.lab = None;
+    let source = Source::open(spec, Model::bip2000())?;
+    let index: Vec<usize> = a
+        .floor
+        .iter()
+        .map(|l| {
+            source.labels.iter().position(|s| s == l).ok_or_else(|| {
+                format!(
+                    "floor marker {l} is not in the stream ({})",
+                    source.labels.join(", ")
+                )
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let mut sums = vec![(nalgebra::Vector3::zeros(), 0u32); index.len()];
+    let mut frames = 0u64;
+    let end = Instant::now() + Duration::from_secs_f64(a.seconds);
+    while Instant::now() < end {
+        let Ok(arrival) = source.rx.recv_timeout(Duration::from_millis(100)) else {
+            continue;
+        };
+        frames += 1;
+        for (sum, &i) in sums.iter_mut().zip(&index) {
+            if let Some(p) = arrival.frame.markers[i] {
+                sum.0 += p.coords;
+                sum.1 += 1;
+            }
+        }
+    }
+    let name = source.name.clone();
+    drop(source);
+    let mean = a
+        .floor
+        .iter()
+        .zip(&sums)
+        .map(|(l, &(sum, n))| {
+            if n == 0 {
+                Err(LabError::Unseen(l.clone()))
+            } else {
+                Ok((l.clone(), nalgebra::Point3::from(sum / f64::from(n))))
+            }
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let measured = format!(
+        "floor markers {} over {frames} frames of {name}",
+        a.floor.join(", ")
+    );
+    let lab = LabTransform::from_floor(&mean, a.marker_radius_mm / 1000.0, measured)?;
+    lab.save(&a.output)?;
+    eprintln!(
+        "{}: floor plane fitted through {} markers ({:.2} mm RMS) over {frames} frames",
+        a.output.display(),
+        mean.len(),
+        lab.plane_rms_mm
+    );
+    Ok(())
 }

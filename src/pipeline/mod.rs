@@ -5,6 +5,7 @@
 
 pub mod background;
 pub mod histogram;
+pub mod lab;
 pub mod priority;
 pub mod simulation;
 pub mod source;
@@ -56,7 +57,10 @@ impl LivePipeline {
         set: MarkerSet,
         cfg: SolverConfig,
     ) -> Result<Self, SourceError> {
-        let solver = Solver::new(model.clone(), set, cfg);
+        let mut solver = Solver::new(model.clone(), set, cfg);
+        if let Some(dims) = spec.subject_dims {
+            solver.fix_dims(dims);
+        }
         let source = Source::open(spec, model)?;
         let (tx, solved) = unbounded();
         let stats = Arc::new(Mutex::new(PipelineStats::default()));

@@ -2,6 +2,8 @@
 //! without the `gui` feature): bad input gives one line naming the file (and the row), exit
 //! code 1, never a panic.
 
+mod sources;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
