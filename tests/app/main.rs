@@ -333,7 +333,7 @@ fn a_saved_session_opens_again_with_its_frames_and_settings() {
 #[test]
 fn the_live_pipeline_streams_the_emulated_tracker_and_calibrates_without_losing_a_frame() {
     use bipmirror::pipeline::LivePipeline;
-    use bipmirror::pipeline::source::SourceSpec;
+    use bipmirror::pipeline::source::{Input, SourceSpec};
     let model = Model::bip2000();
     let subject = SubjectConfig {
         noise_std_m: 0.0005,
@@ -347,8 +347,8 @@ fn the_live_pipeline_streams_the_emulated_tracker_and_calibrates_without_losing_
         ..SolverConfig::default()
     };
     let set = MarkerSet::report13(&model);
-    let pipeline =
-        LivePipeline::start(SourceSpec::Emulated(subject), model, set, cfg).expect("pipeline");
+    let spec = SourceSpec::from(Input::Emulated(subject));
+    let pipeline = LivePipeline::start(spec, model, set, cfg).expect("pipeline");
     let deadline = Instant::now() + Duration::from_secs(60);
     let (mut frames, mut last_no, mut dims) = (0u64, None, [0.0; 4]);
     while Instant::now() < deadline && (frames < 900 || pipeline.stats().calibrated_after.is_none())

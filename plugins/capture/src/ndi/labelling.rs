@@ -11,6 +11,10 @@ use nalgebra::Point3;
 
 /// Most predictions and strays handled per call.
 pub const MAX_LABELS: usize = 64;
+/// An exchange is ambiguous when it costs less than this many times the assignment itself...
+const SWAP_RATIO: f64 = 4.0;
+/// ... plus this fraction of the swap margin (the prediction errors of noise-free markers).
+const SWAP_FLOOR: f64 = 0.01;
 const N: usize = 2 * MAX_LABELS;
 
 /// Outcome of one labelling.
@@ -101,7 +105,10 @@ impl Labeller {
                 assignment[c] = Some(r);
             }
         }
-        // Ambiguous swaps: two assignments whose exchange costs less than margin·gate².
+        // Ambiguous swaps: two assignments whose exchange costs little more than they do (less
+        // than SWAP_RATIO times their cost, plus a floor), and less than margin·gate². Two
+        // markers passing close by with well predicted positions (the feet's toes, 7 mm apart
+        // at 600 Hz) are told apart; two whose predictions both strays fit alike are not.
         let margin = self.swap_margin * gate2;
         for a in 0..np {
             for b in a + 1..np {
@@ -110,7 +117,8 @@ impl Labeller {
                 };
                 let now = self.cost[ra][a] + self.cost[rb][b];
                 let swapped = self.cost[rb][a] + self.cost[ra][b];
-                if swapped < big && swapped - now < margin {
+                let ambiguous = margin.min(SWAP_RATIO * now + SWAP_FLOOR * margin);
+                if swapped < big && swapped - now < ambiguous {
                     assignment[a] = None;
                     assignment[b] = None;
                     counts.swaps_rejected += 2;
@@ -475,6 +483,19 @@ mod tests {
         assert_eq!(a, [None, None]);
         assert_eq!(c.swaps_rejected, 2);
         assert_eq!(c.ghosts, 0);
+    }
+
+    #[test]
+    fn markers_passing_close_by_with_good_predictions_are_not_a_swap() {
+        // The toes of the two feet 7.5 mm apart, each predicted within 0.3 mm: exchanging them
+        // costs 2·7.5² mm², far more than the assignment; a 30 mm gate's 0.2·gate² would have
+        // called it ambiguous.
+        let pred = [Some(p(0.0, 0.0, 0.0)), Some(p(0.0075, 0.0, 0.0))];
+        let stray = [p(0.0077, 0.0001, 0.0), p(0.0002, 0.0, 0.0001)];
+        let mut a = [None; 2];
+        let c = label_by_prediction(&pred, &stray, 0.03, &mut a);
+        assert_eq!(a, [Some(1), Some(0)]);
+        assert_eq!(c.swaps_rejected, 0);
     }
 
     #[test]

@@ -192,7 +192,7 @@ fn swapped_tool_markers_are_relabelled_by_prediction() {
 /// again within 2 frames of being seen again. (Losses that overlap along a leg, toe then ankle
 /// then knee, are not covered: the dead reckoning then drifts; see docs/protocol.md.)
 #[test]
-#[ignore = "fails (issue 11, open): where the feet pass, toe markers T02 and T12 are withdrawn as an ambiguous swap and stay unlabelled"]
+#[ignore = "fails (issue 11, open): T01, T02 and T06, hidden 300 frames, are labelled again only 95-210 frames after they reappear (their dead reckoning drifted beyond the re-acquisition gate); the toes passing 7.5 mm apart are no longer withdrawn as a swap"]
 fn labelling_survives_shuffled_strays_and_markers_lost_for_long() {
     use bip_capture::ndi::emulator::IterFeed;
     use bip_capture::synthetic::{Subject, SubjectConfig};
@@ -229,6 +229,10 @@ fn labelling_survives_shuffled_strays_and_markers_lost_for_long() {
         })
     };
     let (mut lost_frames, mut longest_wait, mut late) = (0usize, 0u64, 0usize);
+    let hidden_slots = got
+        .iter()
+        .map(|f| (0..n).filter(|&i| hidden(f.frame_no, i)).count())
+        .sum::<usize>();
     for f in &got {
         let k = f.frame_no;
         let want = truth.frame(k);
@@ -256,10 +260,10 @@ fn labelling_survives_shuffled_strays_and_markers_lost_for_long() {
         }
     }
     eprintln!("hidden slots {lost_frames}, longest wait after re-appearing {longest_wait} frames");
-    assert!(
-        lost_frames >= 7 * FOR as usize,
-        "{lost_frames} hidden slots"
-    );
+    // Every hidden slot is empty (none holds another marker: checked above), and the drops
+    // did happen (seven of them over 3000 frames, the last one cut short by the end).
+    assert_eq!(lost_frames, hidden_slots);
+    assert!(lost_frames > 6 * FOR as usize, "{lost_frames} hidden slots");
     assert_eq!(
         late, 0,
         "slots not labelled 2 frames after the marker came back"
