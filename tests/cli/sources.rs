@@ -58,8 +58,9 @@ fn path_str(p: &Path) -> &str {
 }
 
 /// The recording holds consecutive frames of the emulator's synthetic walk, starting wherever
-/// the server was when the client joined: every position within `tol` of the subject's.
-fn is_the_walk(rec: &Recording, tol: f64) {
+/// the server was when the client joined: every position within `tol` of the subject's, except
+/// the empty frames the recorder put where frames were lost (their count is returned).
+fn is_the_walk(rec: &Recording, tol: f64) -> u64 {
     let mut subject = Subject::new(bip_model::Model::bip2000(), SubjectConfig::default())
         .expect("the emulator's subject");
     assert_eq!(&*rec.labels, &*subject.labels(), "labels");
@@ -77,11 +78,17 @@ fn is_the_walk(rec: &Recording, tol: f64) {
     let start = (0..subject.len())
         .find(|&j| distance(&first.markers, &subject.frame(j).markers) < tol)
         .expect("the first recorded frame is a frame of the walk");
+    let mut gaps = 0;
     for (k, f) in rec.frames.iter().enumerate() {
+        if f.markers.iter().all(Option::is_none) {
+            gaps += 1;
+            continue;
+        }
         let j = (start + k as u64) % subject.len();
         let d = distance(&f.markers, &subject.frame(j).markers);
         assert!(d < tol, "recorded frame {k} is {d} m from walk frame {j}");
     }
+    gaps
 }
 
 #[test]
@@ -103,8 +110,17 @@ fn record_from_qtm_and_natnet_keeps_every_frame_in_a_c3d_ezc3d_opens() {
         let stderr = String::from_utf8_lossy(&run.stderr);
         assert!(run.status.success(), "{kind}: {stderr}");
         let j: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON figures");
-        assert_eq!(j["source"]["lost"], 0, "{kind}: {j}");
-        assert_eq!(j["recording"]["gap_frames"], 0, "{kind}: {j}");
+        // TCP loses nothing; UDP datagrams may be lost on a loaded machine, but then every
+        // one is reported and stands as an empty frame in the C3D: the recorder lost nothing.
+        let lost = j["source"]["lost"].as_u64().expect("lost");
+        if kind == "--qtm" {
+            assert_eq!(lost, 0, "{kind}: {j}");
+        }
+        assert_eq!(
+            j["recording"]["gap_frames"].as_u64(),
+            Some(lost),
+            "{kind}: {j}"
+        );
         let frames = j["recording"]["frames"].as_u64().expect("frame count");
         // Two seconds at 600 Hz, less the time to connect on a loaded machine.
         assert!(frames > 300, "{kind}: {frames} frames");
@@ -116,7 +132,7 @@ fn record_from_qtm_and_natnet_keeps_every_frame_in_a_c3d_ezc3d_opens() {
             rec.rate_hz
         );
         // f32 millimetres (QTM) or metres (NatNet) on the wire, float C3D on disk.
-        is_the_walk(&rec, 1e-4);
+        assert_eq!(is_the_walk(&rec, 1e-4), lost, "{kind}");
         if !bip_testkit::python(&["ezc3d"]) {
             continue;
         }
@@ -141,7 +157,7 @@ fn record_from_qtm_and_natnet_keeps_every_frame_in_a_c3d_ezc3d_opens() {
                 .as_array()
                 .expect("missing")
                 .iter()
-                .all(|m| m == 0),
+                .all(|m| m.as_u64() == Some(lost)),
             "{kind}: {e}"
         );
     }
