@@ -42,31 +42,27 @@ fn is_broken_pipe_panic(message: &str) -> bool {
 /// Whether a command failed because it wrote into a closed stdout pipe: a broken-pipe I/O error
 /// in the chain of `e`, and stdout's reader gone (so a broken socket of `emulate` still reports).
 pub fn is_closed_stdout(e: &(dyn Error + 'static)) -> bool {
-    let broken_pipe = std::iter::successors(Some(e), |e| e.source()).any(|e| {
-        e.downcast_ref::<std::io::Error>()
+    let mut cause = Some(e);
+    while let Some(c) = cause {
+        if c.downcast_ref::<std::io::Error>()
             .is_some_and(|io| io.kind() == ErrorKind::BrokenPipe)
-    });
-    broken_pipe && stdout_reader_gone()
+        {
+            return stdout_reader_gone();
+        }
+        cause = c.source();
+    }
+    false
 }
 
-/// Whether stdout is a pipe (or socket) whose reading end is closed: `poll` reports an error
-/// condition on it.
-#[cfg(target_os = "linux")]
+/// Whether stdout's reading end is closed: one more newline written to it fails with a broken
+/// pipe (a zero-length write would succeed either way). Asked only after a command failed with
+/// a broken pipe; when stdout is fine the newline ends its output.
 fn stdout_reader_gone() -> bool {
-    use rustix::event::{PollFd, PollFlags, Timespec, poll};
-    let stdout = std::io::stdout();
-    let mut fds = [PollFd::new(&stdout, PollFlags::OUT)];
-    let now = Timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    poll(&mut fds, Some(&now)).is_ok() && fds[0].revents().contains(PollFlags::ERR)
-}
-
-/// Elsewhere a broken pipe is taken to be stdout's.
-#[cfg(not(target_os = "linux"))]
-fn stdout_reader_gone() -> bool {
-    true
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    out.write_all(b"\n")
+        .and_then(|()| out.flush())
+        .is_err_and(|e| e.kind() == ErrorKind::BrokenPipe)
 }
 
 #[cfg(test)]
