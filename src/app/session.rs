@@ -303,9 +303,9 @@ impl Opened {
     }
 }
 
-/// Shows a recording: the live timeline (if any) is parked and keeps growing, the recording's
-/// frames are stored and solved in the background.
-pub fn enter_replay(world: &mut World, name: String, recording: Recording) {
+/// Before another session goes on screen: the live timeline (if on screen) is parked, the
+/// previous recording's plates dropped.
+fn leave_session(world: &mut World) {
     world.remove_resource::<MeasuredPlates>();
     let mode = world
         .get_resource::<State<AppMode>>()
@@ -315,6 +315,12 @@ pub fn enter_replay(world: &mut World, name: String, recording: Recording) {
     {
         world.insert_resource(ParkedLive(live.0));
     }
+}
+
+/// Shows a recording: the live timeline (if any) is parked and keeps growing, the recording's
+/// frames are stored and solved in the background.
+pub fn enter_replay(world: &mut World, name: String, recording: Recording) {
+    leave_session(world);
     let mut timeline = Timeline::recording(recording.labels.clone(), NQ, recording.rate_hz);
     for f in &recording.frames {
         if let Err(e) = timeline
@@ -357,15 +363,7 @@ pub fn enter_replay(world: &mut World, name: String, recording: Recording) {
 /// Shows a posture file (`solve`'s CSV or our `.mot`): a kinematic replay without markers,
 /// simulated as a recording is. The live timeline (if any) is parked.
 pub fn enter_postures(world: &mut World, name: String, series: &PostureSeries) {
-    world.remove_resource::<MeasuredPlates>();
-    let mode = world
-        .get_resource::<State<AppMode>>()
-        .map_or(AppMode::Live, |s| *s.get());
-    if mode == AppMode::Live
-        && let Some(live) = world.remove_resource::<SessionTimeline>()
-    {
-        world.insert_resource(ParkedLive(live.0));
-    }
+    leave_session(world);
     let rate_hz = crate::pipeline::postures::rate_hz(series);
     let labels: Arc<[String]> = Vec::new().into();
     let mut timeline = Timeline::recording(labels, NQ, rate_hz);
