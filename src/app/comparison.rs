@@ -6,13 +6,15 @@
 //! with its guideline, and the tracking error.
 
 use super::scene::{LEFT, RIGHT};
-use super::simulated::{DynamicsSettings, GainsPreset, RestartHere};
+use super::simulated::{DynamicsSettings, Fed, GainsPreset, RestartHere};
 use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use bevy_egui::egui;
 use bip_dynamics::plugin::{SimulatedState, SimulationTarget, Simulator};
+use bip_dynamics::series::DEFAULT_CUTOFF_HZ;
 use bip_dynamics::sim::NJ;
 use bip_dynamics::track::{SimTrack, TrackSample};
+use bip_dynamics::worker::ReferenceFilter;
 use bip_timeline::ui::{ExtraPlot, line_colour};
 use egui_plot::{HLine, Line, LineStyle, PlotPoints};
 
@@ -31,6 +33,7 @@ pub struct DynamicsView<'w, 's> {
     pub shown: Res<'w, SimulatedState>,
     pub target: Res<'w, SimulationTarget>,
     pub plates: Option<Res<'w, super::forces::MeasuredPlates>>,
+    pub fed: Option<Res<'w, Fed>>,
     pub restart: MessageWriter<'w, RestartHere>,
     peak: Local<'s, Peak>,
 }
@@ -54,6 +57,19 @@ impl Peak {
         }
         self.scanned = track.len();
         self.residual_n
+    }
+}
+
+/// How the simulation's reference is filtered, for the HUD.
+fn reference_text(filter: ReferenceFilter) -> String {
+    match filter {
+        ReferenceFilter::None => {
+            format!("zero-phase {DEFAULT_CUTOFF_HZ:.0} Hz low-pass (recording)")
+        }
+        ReferenceFilter::Causal { cutoff_hz } => format!(
+            "causal {cutoff_hz:.0} Hz low-pass, delay {:.0} ms",
+            filter.delay_s() * 1e3
+        ),
     }
 }
 
@@ -139,6 +155,12 @@ impl DynamicsView<'_, '_> {
                     }),
             );
             ui.end_row();
+            ui.label("reference");
+            ui.label(reference_text(sim.feed().filter)).on_hover_text(
+                "a live stream is low-passed causally, so the simulated robot tracks it this \
+                     much later; a recording is low-passed zero-phase once solved",
+            );
+            ui.end_row();
             let pct = |n: f64| 100.0 * n / weight_n;
             if let Some(x) = &self.shown.0 {
                 let r = f64::from(x.residual_n);
@@ -195,6 +217,9 @@ impl DynamicsView<'_, '_> {
         );
         if let Some(e) = &status.last_error {
             ui.colored_label(bad, e);
+        }
+        if let Some(note) = self.fed.as_ref().and_then(|f| f.note.as_ref()) {
+            ui.colored_label(bad, note);
         }
         ui.separator();
     }

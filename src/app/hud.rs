@@ -90,6 +90,8 @@ fn update_source_status(live: Option<Res<LiveHandle>>, mut status: ResMut<Source
     status.frames = src.counters.frames.load(Ordering::Relaxed);
     status.dropped = src.counters.lost();
     status.corrupt = src.counters.corrupt.load(Ordering::Relaxed);
+    status.reconnects = src.counters.reconnects.load(Ordering::Relaxed);
+    status.last_error = src.counters.last_error();
     status.state = if status.frames == 0 {
         SourceState::Connecting
     } else if src.counters.connected.load(Ordering::Relaxed) {
@@ -498,7 +500,13 @@ fn source_section(
             format!("{} / {}", status.dropped, status.corrupt),
         );
         ui.end_row();
+        ui.label("reconnects");
+        ui.label(status.reconnects.to_string());
+        ui.end_row();
     });
+    if let Some(e) = &status.last_error {
+        ui.colored_label(egui::Color32::LIGHT_RED, format!("last error: {e}"));
+    }
     ui.separator();
 }
 

@@ -3,16 +3,19 @@
 //! second robot, the ghost, shows the simulated state there, overlaid or beside the kinematic
 //! one. [`DynamicsSettings`] (on/off, assist, μ, gains, side by side) is saved with the session.
 
+use super::session::AppMode;
 use super::session::{Displayed, SessionSystems};
 pub use crate::pipeline::simulation::{DynamicsSettings, GainsPreset, SIDE_OFFSET_M};
 use bevy::prelude::*;
 use bip_dynamics::plugin::{
     DynamicsPlugin, DynamicsSystems, ReferencePosture, SimulatedState, SimulationTarget, Simulator,
 };
-use bip_dynamics::worker::PostureGate;
+use bip_dynamics::series::{DEFAULT_CUTOFF_HZ, PostureSeries, SeriesError};
+use bip_dynamics::worker::{Feed, PostureGate};
 use bip_model::plugin::{Robot, spawn_robot};
-use bip_model::{Model, NQ};
+use bip_model::{Model, NQ, Q};
 use bip_timeline::plugin::SessionTimeline;
+use bip_timeline::store::FrameStore;
 use std::sync::Arc;
 
 /// Postures fed to the simulation per app frame at most (a long pause buffer is fed over a few
@@ -43,6 +46,7 @@ impl Plugin for SimulatedPlugin {
             model: self.model.clone(),
             config: self.settings.sim_config(),
             enabled: self.settings.enabled,
+            feed: Feed::LIVE,
         })
         .insert_resource(self.settings)
         .init_resource::<Fed>()
@@ -69,12 +73,16 @@ fn spawn_ghost(mut commands: Commands, model: Option<Res<super::MirrorModel>>) {
 
 /// How much of the session on screen the simulation was given.
 #[derive(Resource, Default)]
-struct Fed {
+pub struct Fed {
     /// Postures of the timeline looked at.
     postures: usize,
     gate: PostureGate,
+    /// A recording's postures, filtered, still to be fed (oldest last).
+    pending: Vec<(f64, Q)>,
     /// The simulation was told the postures are complete.
     finished: bool,
+    /// Why the postures are not fed as they should be (shown in the HUD).
+    pub note: Option<String>,
 }
 
 fn apply_settings(
@@ -101,43 +109,105 @@ fn apply_settings(
     }
 }
 
-/// The timeline's new postures (every [`bip_dynamics::worker::REFERENCE_INTERVAL_S`] at most) to the simulation; a
-/// new session on screen, or its postures cleared, starts the simulation again.
+/// The session on screen to the simulation. A live stream: the timeline's new postures as they
+/// come (every [`bip_dynamics::worker::REFERENCE_INTERVAL_S`] at most), filtered causally by the
+/// thread ([`Feed::LIVE`]). A recording: once it is solved, its postures low-passed zero-phase
+/// as `bipmirror simulate` does ([`PostureSeries::motion`] at [`DEFAULT_CUTOFF_HZ`]), so the
+/// window and the command line simulate the same reference. A new session on screen, or its
+/// postures cleared, starts the simulation again.
 fn feed_postures(
     timeline: Option<Res<SessionTimeline>>,
-    sim: Res<Simulator>,
+    mode: Res<State<AppMode>>,
+    mut sim: ResMut<Simulator>,
     mut fed: ResMut<Fed>,
     mut out: MessageWriter<ReferencePosture>,
 ) {
     let Some(timeline) = timeline else { return };
     let store = &timeline.store;
+    let live = *mode.get() == AppMode::Live;
     if timeline.is_added() || store.solved() < fed.postures {
-        sim.worker.clear();
         *fed = Fed::default();
+        let feed = if live { Feed::LIVE } else { Feed::RECORDING };
+        if let Err(e) = sim.use_feed(feed) {
+            fed.note = Some(format!("the simulation thread could not restart: {e}"));
+        }
     }
     if !sim.enabled {
         return;
     }
+    if live {
+        feed_live(store, &mut fed, &mut out);
+    } else {
+        feed_recording(store, &mut fed, &mut out);
+        if fed.pending.is_empty() && fed.postures == store.len() && !fed.finished {
+            // No posture will follow the last one.
+            sim.worker.finish();
+            fed.finished = true;
+        }
+    }
+}
+
+fn feed_live(store: &FrameStore, fed: &mut Fed, out: &mut MessageWriter<ReferencePosture>) {
     let end = store.solved().min(fed.postures + FEED_PER_FRAME);
     let mut q = [0.0; NQ];
     for k in fed.postures..end {
         let (Some(p), Some(time)) = (store.posture(k), store.time(k)) else {
             break;
         };
-        if !fed.gate.admit(time) {
-            continue;
+        if fed.gate.admit(time) {
+            p.q_into(&mut q);
+            out.write(ReferencePosture { time, q });
+            fed.gate.kept(time);
         }
-        p.q_into(&mut q);
-        out.write(ReferencePosture { time, q });
-        fed.gate.kept(time);
     }
     fed.postures = end;
-    // A recording fully solved: no posture will follow the last one.
-    let complete = !timeline.span().growing && end == store.len() && end > 0;
-    if complete && !fed.finished {
-        sim.worker.finish();
-        fed.finished = true;
+}
+
+/// Once every frame of the recording is solved: its filtered postures, a slice a frame.
+fn feed_recording(store: &FrameStore, fed: &mut Fed, out: &mut MessageWriter<ReferencePosture>) {
+    let n = store.len();
+    if fed.postures < n && store.solved() == n {
+        fed.postures = n;
+        fed.pending = filtered_postures(store).unwrap_or_else(|e| {
+            fed.note = Some(format!("postures simulated unfiltered: {e}"));
+            Vec::new()
+        });
+        if fed.pending.is_empty() {
+            fed.pending = raw_postures(store);
+        }
+        fed.pending.reverse();
     }
+    for _ in 0..FEED_PER_FRAME {
+        let Some((time, q)) = fed.pending.pop() else {
+            break;
+        };
+        out.write(ReferencePosture { time, q });
+    }
+}
+
+/// The store's postures in time order, one every [`bip_dynamics::worker::REFERENCE_INTERVAL_S`]
+/// at most.
+fn raw_postures(store: &FrameStore) -> Vec<(f64, Q)> {
+    let mut gate = PostureGate::default();
+    let mut out = Vec::new();
+    for k in 0..store.len() {
+        let (Some(p), Some(time)) = (store.posture(k), store.time(k)) else {
+            break;
+        };
+        if gate.admit(time) {
+            let mut q = [0.0; NQ];
+            p.q_into(&mut q);
+            out.push((time, q));
+            gate.kept(time);
+        }
+    }
+    out
+}
+
+/// [`raw_postures`] low-passed zero-phase.
+fn filtered_postures(store: &FrameStore) -> Result<Vec<(f64, Q)>, SeriesError> {
+    let motion = PostureSeries::from_rows(raw_postures(store))?.motion(DEFAULT_CUTOFF_HZ)?;
+    Ok(motion.time.into_iter().zip(motion.q).collect())
 }
 
 fn set_target(shown: Res<Displayed>, mut target: ResMut<SimulationTarget>) {

@@ -641,6 +641,11 @@ fn the_simulated_robot_follows_the_live_stream_and_scrubs_with_it() {
     for _ in 0..40 {
         h.arrive(30);
     }
+    assert_eq!(
+        h.app.world().resource::<Simulator>().feed(),
+        bip_dynamics::worker::Feed::LIVE,
+        "a live stream is filtered causally"
+    );
     let head = h.app.world().resource::<Displayed>().time;
     update_until(&mut h, "the simulation to reach the live head", |w| {
         w.resource::<Simulator>()
@@ -690,6 +695,50 @@ fn the_simulated_robot_follows_the_live_stream_and_scrubs_with_it() {
     });
     let again = simulated_at_playhead(h.app.world()).unwrap();
     assert_eq!(again, back, "the same input gives the same run");
+}
+
+#[test]
+fn a_recording_is_simulated_on_its_postures_low_passed_zero_phase() {
+    use bip_dynamics::plugin::Simulator;
+    use bip_dynamics::worker::Feed;
+    let mut h = harness_with(DynamicsSettings::default());
+    // Two seconds of the walk with noise at the highest frequency the simulation samples
+    // (±1 mm at the pelvis, ±0.3° at the joints, alternating every tracked posture): twice
+    // differentiated as it comes, it would ask for a residual of tens of kilonewtons.
+    let subject = &h.subject;
+    let rows: Vec<(f64, bip_model::Q)> = (0..1200)
+        .map(|i| {
+            let mut q = subject.truth(i);
+            let sign = if (i / 3) % 2 == 0 { 1.0 } else { -1.0 };
+            for (j, v) in q.iter_mut().enumerate().take(18) {
+                *v += sign * if j < 15 { 0.005 } else { 0.001 };
+            }
+            (i as f64 / subject.rate_hz(), q)
+        })
+        .collect();
+    let end = rows.last().unwrap().0;
+    let series = bip_dynamics::series::PostureSeries::from_rows(rows).expect("series");
+    enter_postures(h.app.world_mut(), "noisy.csv".into(), &series);
+    update_until(&mut h, "the recording to be simulated to its end", |w| {
+        w.resource::<Simulator>()
+            .worker
+            .status()
+            .simulated_until
+            .is_some_and(|t| t >= end - 0.01)
+    });
+    let sim = h.app.world().resource::<Simulator>();
+    assert_eq!(sim.feed(), Feed::RECORDING);
+    let track = sim.worker.track();
+    let peak = (0..track.len())
+        .filter_map(|i| track.get(i))
+        .map(|s| s.residual_n)
+        .fold(0.0f32, f32::max);
+    let weight = Model::bip2000().total_mass() * 9.81;
+    assert!(
+        f64::from(peak) < weight,
+        "the kinematics' residual peaks at {peak:.0} N (weight {weight:.0} N): the noise was not filtered"
+    );
+    assert!(track.len() > 300, "{} samples", track.len());
 }
 
 #[test]

@@ -40,6 +40,10 @@ pub struct SourceStatus {
     pub dropped: u64,
     /// Replies rejected (bad CRC or framing).
     pub corrupt: u64,
+    /// Times the link was opened again after it broke.
+    pub reconnects: u64,
+    /// Why the link last broke or a reply was refused, one line.
+    pub last_error: Option<String>,
 }
 
 /// Drains [`MarkerFeed`] into [`FrameArrived`] messages.

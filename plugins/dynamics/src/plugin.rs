@@ -4,12 +4,14 @@
 //! from a recording, in time order) and sets [`SimulationTarget`] to the time it shows. The
 //! simulation runs ahead on its own thread ([`Simulator`], a [`SimWorker`]), so stepping never
 //! holds a frame; [`SimulatedState`] is the track's sample at the target, the state the run went
-//! through at that time, however the playhead moved. No renderer is needed (tests run it under
+//! through at that time, however the playhead moved. How the thread takes its postures (a live
+//! stream filtered causally, a recording as it comes) is its [`Feed`]; the app changes it with
+//! the session ([`Simulator::use_feed`]). No renderer is needed (tests run it under
 //! `MinimalPlugins`).
 
 use crate::sim::SimConfig;
 use crate::track::TrackSample;
-use crate::worker::SimWorker;
+use crate::worker::{Feed, SimWorker};
 use bevy::prelude::*;
 use bip_model::{Model, Q};
 use std::sync::Arc;
@@ -37,6 +39,28 @@ pub struct ReferencePosture {
 pub struct Simulator {
     pub worker: SimWorker,
     pub enabled: bool,
+    model: Arc<Model>,
+    feed: Feed,
+}
+
+impl Simulator {
+    /// How the thread takes its postures.
+    pub fn feed(&self) -> Feed {
+        self.feed
+    }
+
+    /// Takes postures as `feed` says from now on: a new thread with the same settings, nothing
+    /// simulated yet, when it differs from the running one's (as [`SimWorker::clear`] otherwise).
+    pub fn use_feed(&mut self, feed: Feed) -> std::io::Result<()> {
+        if feed == self.feed {
+            self.worker.clear();
+            return Ok(());
+        }
+        let config = self.worker.status().config;
+        self.worker = SimWorker::start_with(self.model.clone(), config, feed)?;
+        self.feed = feed;
+        Ok(())
+    }
 }
 
 /// The time the app shows [s]; `None`: nothing to show.
@@ -53,6 +77,8 @@ pub struct DynamicsPlugin {
     pub model: Arc<Model>,
     pub config: SimConfig,
     pub enabled: bool,
+    /// How the postures of the first session are taken.
+    pub feed: Feed,
 }
 
 impl Default for DynamicsPlugin {
@@ -61,13 +87,14 @@ impl Default for DynamicsPlugin {
             model: Model::bip2000(),
             config: SimConfig::default(),
             enabled: true,
+            feed: Feed::RECORDING,
         }
     }
 }
 
 impl Plugin for DynamicsPlugin {
     fn build(&self, app: &mut App) {
-        let worker = match SimWorker::start(self.model.clone(), self.config) {
+        let worker = match SimWorker::start_with(self.model.clone(), self.config, self.feed) {
             Ok(w) => w,
             Err(e) => {
                 eprintln!("bipmirror: the simulation thread could not start: {e}");
@@ -78,6 +105,8 @@ impl Plugin for DynamicsPlugin {
             .insert_resource(Simulator {
                 worker,
                 enabled: self.enabled,
+                model: self.model.clone(),
+                feed: self.feed,
             })
             .init_resource::<SimulationTarget>()
             .init_resource::<SimulatedState>()
