@@ -6,7 +6,7 @@
 //! with its guideline, and the tracking error.
 
 use super::scene::{LEFT, RIGHT};
-use super::simulated::{DynamicsSettings, Fed, GainsPreset, RestartHere};
+use super::simulated::{DynamicsSettings, Fed, GainsPreset, GhostFell, RestartHere};
 use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use bevy_egui::egui;
@@ -34,6 +34,7 @@ pub struct DynamicsView<'w, 's> {
     pub target: Res<'w, SimulationTarget>,
     pub plates: Option<Res<'w, super::forces::MeasuredPlates>>,
     pub fed: Option<Res<'w, Fed>>,
+    pub fell: Option<Res<'w, GhostFell>>,
     pub restart: MessageWriter<'w, RestartHere>,
     peak: Local<'s, Peak>,
 }
@@ -207,6 +208,12 @@ impl DynamicsView<'_, '_> {
             ui.label(format!("{} / {}", status.falls, status.restarts));
             ui.end_row();
         });
+        if let Some(t) = self.fell.as_ref().and_then(|f| f.0) {
+            ui.colored_label(
+                bad,
+                format!("fell at {t:.2} s: restarted from the kinematics (drawn red)"),
+            );
+        }
         ui.label(
             egui::RichText::new(format!(
                 "residual band: OpenSim's 5 % ({:.0} N); assist {}",

@@ -1,10 +1,10 @@
 //! The 3D scene: meshes and colours for the robot's shapes (right orange, left blue, trunk and
 //! pelvis grey; shapes moved by unobserved coordinates glow yellow; the simulated ghost
-//! translucent green), the ground with a grid and the subject's path, the lights, and the
+//! translucent green, red for a while after it fell), the ground with a grid and the subject's path, the lights, and the
 //! frames' axes when asked.
 
 use super::session::Displayed;
-use super::simulated::Ghost;
+use super::simulated::{Ghost, GhostFell, GhostRobot};
 use super::{MirrorModel, MirrorRobot};
 use bevy::prelude::*;
 use bip_model::plugin::{Robot, RobotFrame, RobotShape, ShapeKind, Side};
@@ -17,6 +17,8 @@ pub const LEFT: Color = Color::srgb(0.12, 0.42, 0.95);
 const CENTRE: Color = Color::srgb(0.78, 0.78, 0.80);
 /// Colour of the simulated robot (translucent).
 pub const GHOST: Color = Color::srgba(0.15, 0.95, 0.45, 0.45);
+/// Colour of the simulated robot just after it fell.
+pub const FALLEN: Color = Color::srgba(0.95, 0.12, 0.12, 0.55);
 const UNOBSERVED_GLOW: LinearRgba = LinearRgba::rgb(0.9, 0.75, 0.0);
 
 /// What the scene draws besides the robot (toggled from the HUD).
@@ -62,6 +64,7 @@ impl Plugin for ScenePlugin {
                 (
                     dress_robot_shapes,
                     highlight_unobserved,
+                    tint_fallen_ghost,
                     draw_ground_grid,
                     draw_path,
                     draw_axes,
@@ -158,6 +161,36 @@ fn highlight_unobserved(
                 LinearRgba::BLACK
             };
         }
+    }
+}
+
+/// The ghost red while [`GhostFell`] says it just fell, its own colour otherwise.
+fn tint_fallen_ghost(
+    fell: Option<Res<GhostFell>>,
+    ghost: Option<Res<GhostRobot>>,
+    dressed: Query<
+        (&RobotShape, &MeshMaterial3d<StandardMaterial>),
+        Added<MeshMaterial3d<StandardMaterial>>,
+    >,
+    all: Query<(&RobotShape, &MeshMaterial3d<StandardMaterial>)>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+) {
+    let (Some(fell), Some(ghost)) = (fell, ghost) else {
+        return;
+    };
+    let colour = if fell.0.is_some() { FALLEN } else { GHOST };
+    let mut paint = |(shape, handle): (&RobotShape, &MeshMaterial3d<StandardMaterial>)| {
+        if shape.robot == ghost.0
+            && let Some(mut m) = materials.get_mut(&handle.0)
+        {
+            m.base_color = colour;
+        }
+    };
+    // Every ghost shape when the state changes, and shapes dressed since.
+    if fell.is_changed() {
+        all.iter().for_each(&mut paint);
+    } else {
+        dressed.iter().for_each(&mut paint);
     }
 }
 

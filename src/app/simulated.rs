@@ -30,6 +30,14 @@ pub struct GhostRobot(pub Entity);
 #[derive(Component)]
 pub struct Ghost;
 
+/// How long after a fall the ghost is drawn fallen [s].
+pub const FALL_SHOWN_S: f64 = 1.0;
+
+/// The fall the ghost shows: the time of the last one within [`FALL_SHOWN_S`] before the
+/// simulated state shown (the simulation restarted from the kinematics there).
+#[derive(Resource, Default, Debug, Clone, Copy, PartialEq)]
+pub struct GhostFell(pub Option<f64>);
+
 /// Asks the simulation to restart from the kinematics at the time shown.
 #[derive(Message, Clone, Copy, Debug)]
 pub struct RestartHere;
@@ -50,6 +58,7 @@ impl Plugin for SimulatedPlugin {
         })
         .insert_resource(self.settings)
         .init_resource::<Fed>()
+        .init_resource::<GhostFell>()
         .add_message::<RestartHere>()
         .add_systems(PreStartup, spawn_ghost)
         .configure_sets(Update, DynamicsSystems.after(SessionSystems::Show))
@@ -219,6 +228,8 @@ fn pose_ghost(
     simulated: Res<SimulatedState>,
     settings: Res<DynamicsSettings>,
     shown: Res<Displayed>,
+    sim: Res<Simulator>,
+    mut fell: ResMut<GhostFell>,
     mut robots: Query<(&mut Robot, &mut Visibility)>,
 ) {
     let Some((mut robot, mut visibility)) = ghost.and_then(|g| robots.get_mut(g.0).ok()) else {
@@ -226,8 +237,17 @@ fn pose_ghost(
     };
     let Some(sample) = simulated.0 else {
         *visibility = Visibility::Hidden;
+        fell.set_if_neq(GhostFell(None));
         return;
     };
+    let last_fall = sim
+        .worker
+        .track()
+        .range(sample.time - FALL_SHOWN_S, sample.time, 1)
+        .filter(|s| s.event.is_some())
+        .last()
+        .map(|s| s.time);
+    fell.set_if_neq(GhostFell(last_fall));
     let mut q = sample.posture(&shown.q);
     if settings.side_by_side {
         q[17] += SIDE_OFFSET_M;

@@ -742,6 +742,59 @@ fn a_recording_is_simulated_on_its_postures_low_passed_zero_phase() {
 }
 
 #[test]
+fn a_simulated_fall_is_marked_on_the_ghost_for_a_second() {
+    use bip_dynamics::plugin::Simulator;
+    use bipmirror::app::simulated::{FALL_SHOWN_S, GhostFell};
+    // Without the assist, BIP cannot walk the captured walk: it falls within a few seconds.
+    let mut h = harness_with(DynamicsSettings {
+        assist: false,
+        ..DynamicsSettings::default()
+    });
+    let rate = h.subject.rate_hz();
+    let rows: Vec<(f64, bip_model::Q)> = (0..2400)
+        .map(|i| (i as f64 / rate, h.subject.truth(i)))
+        .collect();
+    let end = rows.last().unwrap().0;
+    let series = bip_dynamics::series::PostureSeries::from_rows(rows).expect("series");
+    enter_postures(h.app.world_mut(), "walk.csv".into(), &series);
+    update_until(&mut h, "the recording to be simulated to its end", |w| {
+        w.resource::<Simulator>()
+            .worker
+            .status()
+            .simulated_until
+            .is_some_and(|t| t >= end - 0.01)
+    });
+    let fall = {
+        let sim = h.app.world().resource::<Simulator>();
+        let track = sim.worker.track();
+        (0..track.len())
+            .filter_map(|i| track.get(i))
+            .find(|s| s.event.is_some())
+            .map(|s| s.time)
+            .expect("a fall without the assist")
+    };
+    let frame = |t: f64| (t * rate).round() as usize;
+    let fell_at = |h: &mut Harness, t: f64| {
+        h.command(PlayheadCommand::Seek(frame(t)));
+        h.app.update();
+        h.app.update();
+        h.app.world().resource::<GhostFell>().0
+    };
+    assert_eq!(
+        fell_at(&mut h, fall - 0.3),
+        None,
+        "not fallen before the fall"
+    );
+    let after = fell_at(&mut h, fall + 0.3).expect("marked fallen just after");
+    assert!((after - fall).abs() < 1e-9, "{after} vs {fall}");
+    let later = fell_at(&mut h, fall + FALL_SHOWN_S + 0.3);
+    assert!(
+        later.is_none_or(|t| t > fall),
+        "the mark of the fall at {fall} s lasts {FALL_SHOWN_S} s"
+    );
+}
+
+#[test]
 fn restart_here_and_new_settings_do_what_they_say() {
     use bip_dynamics::plugin::Simulator;
     use bipmirror::app::simulated::RestartHere;
