@@ -2,8 +2,11 @@
 //! determinism, snapshots, falls.
 
 use super::motion::squat;
+use bip_dynamics::contact::CORNER_TAGS;
 use bip_dynamics::sim::{Assist, EventKind, Reference, SimConfig, SimState, Simulation};
+use bip_dynamics::track::{ForceSource, TrackSample};
 use bip_model::{Model, Q, standing};
+use nalgebra::Point3;
 
 fn run(reference: Reference, config: SimConfig, until: f64) -> (Simulation, Vec<SimState>) {
     let mut sim = Simulation::new(Model::bip2000(), reference, config).unwrap();
@@ -44,6 +47,74 @@ fn standing_still_ten_seconds_without_assist() {
             "t = {}: {weight} N",
             s.time
         );
+    }
+}
+
+/// Whether `p` lies within `tolerance` [m] of the box of the four sole corners of `foot` (0
+/// right, 1 left) in the foot's frame at posture `q`.
+fn on_sole(model: &Model, q: &Q, foot: usize, p: Point3<f64>, tolerance: f64) -> bool {
+    let mut data = model.new_data();
+    model.forward_kinematics(&mut data, q);
+    let corners: [&str; 4] = CORNER_TAGS[4 * foot..4 * foot + 4].try_into().unwrap();
+    let corners = corners.map(|name| model.tag_point(model.tag_index(name).unwrap()));
+    let to_foot = data.frame_pose(corners[0].frame).inverse();
+    let local = corners.map(|c| to_foot * model.point_position(&data, q, &c));
+    let p = to_foot * p;
+    (0..3).all(|k| {
+        let lo = local.iter().map(|c| c[k]).fold(f64::INFINITY, f64::min);
+        let hi = local.iter().map(|c| c[k]).fold(f64::NEG_INFINITY, f64::max);
+        p[k] >= lo - tolerance && p[k] <= hi + tolerance
+    })
+}
+
+#[test]
+fn standing_ground_forces_carry_the_weight_from_inside_the_soles() {
+    let model = Model::bip2000();
+    let reference = Reference::new(vec![0.0, 2.0], vec![standing(); 2]).unwrap();
+    let config = SimConfig {
+        assist: Assist::None,
+        ..SimConfig::default()
+    };
+    let mut sim = Simulation::new(model.clone(), reference, config).unwrap();
+    let weight = 104.81 * 9.81;
+    while sim.time() < 2.0 - 1e-9 {
+        sim.step();
+        if sim.time() < 0.2 {
+            continue;
+        }
+        let reference = sim.reference().sample(sim.time()).q;
+        let s = TrackSample::new(sim.state(), sim.reference_dynamics(), &reference);
+        let q = s.posture(&reference);
+        for source in [ForceSource::Simulated, ForceSource::Kinematic] {
+            let feet = [0, 1].map(|foot| {
+                s.ground_force(source, foot)
+                    .unwrap_or_else(|| panic!("t = {}: {source:?} foot {foot} in the air", s.time))
+            });
+            let sum = |k: usize| feet[0].force[k] + feet[1].force[k];
+            assert!(
+                (f64::from(sum(1)) / weight - 1.0).abs() < 0.05
+                    && f64::from(sum(0).hypot(sum(2))) < 0.02 * weight,
+                "t = {}: {source:?} {feet:?}",
+                s.time
+            );
+            for (foot, a) in feet.iter().enumerate() {
+                let cop = Point3::from(a.cop.map(f64::from));
+                assert!(
+                    on_sole(&model, &q, foot, cop, 3e-3),
+                    "t = {}: {source:?} foot {foot} CoP {cop} off the sole",
+                    s.time
+                );
+            }
+        }
+        // What the sample gives back is what was measured, to its resolution.
+        for (foot, f) in sim.state().feet.iter().enumerate() {
+            let a = s.ground_force(ForceSource::Simulated, foot).unwrap();
+            let err = (0..3)
+                .map(|k| (f64::from(a.force[k]) - f.force[k]).abs())
+                .fold(0.0, f64::max);
+            let off = (Point3::from(a.cop.map(f64::from)) - f.cop).norm();
+            assert!(err <= 0.006 * f.force.y && off < 1e-3, "{a:?} vs {f:?}");
+        }
     }
 }
 

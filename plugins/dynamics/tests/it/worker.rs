@@ -5,7 +5,7 @@ use super::motion::squat;
 use bip_dynamics::filter::CausalFilter;
 use bip_dynamics::rnea::NV;
 use bip_dynamics::sim::{EventKind, Reference, SimConfig, Simulation};
-use bip_dynamics::track::{SAMPLE_INTERVAL_S, SimTrack, TrackSample};
+use bip_dynamics::track::{FootPressure, SAMPLE_INTERVAL_S, SimTrack, TrackSample};
 use bip_dynamics::worker::{Feed, LIVE_CUTOFF_HZ, ReferenceFilter, SimWorker};
 use bip_model::{Model, standing};
 use std::time::Duration;
@@ -249,6 +249,9 @@ fn sample(time: f64) -> TrackSample {
         tau_kinematic: [0.0; 15],
         grf_simulated: [0.0; 2],
         grf_kinematic: [0.0; 2],
+        pressure_simulated: [FootPressure::NONE; 2],
+        pressure_kinematic: [FootPressure::NONE; 2],
+        ground_mm: 0,
         residual_n: 0.0,
         assist_n: 0.0,
         joint_rms: 0.0,
@@ -280,6 +283,8 @@ fn track_lookup_cut_and_memory() {
         "not simulated that far"
     );
     let bytes = track.heap_bytes();
+    let per_hour = size_of::<TrackSample>() as f64 * 3600.0 / SAMPLE_INTERVAL_S;
+    assert!(per_hour <= 200e6, "{per_hour} B per simulated hour");
     assert!(bytes >= n * size_of::<TrackSample>() && bytes < 2 * n * size_of::<TrackSample>());
     track.truncate_from(25.0); // sample 5000 and after go
     assert_eq!(track.len(), 5000);
