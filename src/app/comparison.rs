@@ -225,6 +225,13 @@ impl DynamicsView<'_, '_> {
         if let Some(e) = &status.last_error {
             ui.colored_label(bad, e);
         }
+        ui.label(
+            egui::RichText::new(
+                "ground forces: simulated (cyan) at the ghost's feet, estimated from the \
+                 kinematics (magenta), measured plates (yellow)",
+            )
+            .small(),
+        );
         if let Some(note) = self.fed.as_ref().and_then(|f| f.note.as_ref()) {
             ui.colored_label(bad, note);
         }

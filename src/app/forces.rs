@@ -1,14 +1,19 @@
 //! Ground forces in the scene: a recording's force plates (outline, the measured ground reaction
 //! as an arrow from its centre of pressure, at the frame on screen), in model axes as the markers
-//! are; one metre of arrow per [`NEWTONS_PER_M`]. For the comparison plots, the plates' total
+//! are; and, live or replayed, each foot's ground reaction of the simulation at the feet of the
+//! simulated robot and the one estimated from the kinematics (the contact forces that best
+//! explain them) at the kinematic robot's feet; one metre of arrow per [`NEWTONS_PER_M`]. For the comparison plots, the plates' total
 //! vertical force scaled to BIP's weight: the subject's weight is estimated from the plates
 //! themselves (the highest peak of vertical force over [`PEAK_PER_WEIGHT`]: a walking step's
 //! first peak is about 1.2 body weights), and the plot's legend says so.
 
 use super::scene::SceneToggles;
 use super::session::{AppMode, Displayed, SessionSystems};
+use super::simulated::{DynamicsSettings, SIDE_OFFSET_M};
 use bevy::prelude::*;
 use bip_capture::files::ForcePlates;
+use bip_dynamics::plugin::{DynamicsSystems, SimulatedState};
+use bip_dynamics::track::{ForceSource, GroundArrow, SAMPLE_INTERVAL_S};
 use bip_model::plugin::to_vec3;
 
 /// Arrow scale: a body weight of about 800 N is an arrow of 0.8 m.
@@ -16,6 +21,12 @@ pub const NEWTONS_PER_M: f64 = 1000.0;
 
 /// Colour of the measured ground reaction.
 pub const MEASURED: Color = Color::srgb(1.0, 0.85, 0.2);
+
+/// Colour of the simulated robot's ground reaction (cyan: it must show through the ghost).
+pub const SIMULATED: Color = Color::srgb(0.1, 0.85, 1.0);
+
+/// Colour of the ground reaction estimated from the kinematics.
+pub const ESTIMATED: Color = Color::srgb(0.95, 0.35, 0.85);
 
 /// The force plates of the recording on screen, in model axes (absent: it has none).
 #[derive(Resource)]
@@ -72,7 +83,12 @@ pub struct ForcesPlugin;
 
 impl Plugin for ForcesPlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(Update, draw_measured.after(SessionSystems::Show));
+        app.add_systems(
+            Update,
+            (draw_measured, draw_simulated)
+                .after(SessionSystems::Show)
+                .after(DynamicsSystems),
+        );
     }
 }
 
@@ -99,9 +115,53 @@ fn draw_measured(
             continue;
         };
         let Some(cop) = s.cop else { continue };
-        let from = to_vec3(&cop);
-        let to = to_vec3(&(cop + s.force / NEWTONS_PER_M));
-        gizmos.arrow(from, to, MEASURED);
-        gizmos.sphere(Isometry3d::from_translation(from), 0.015, MEASURED);
+        draw_arrow(
+            &mut gizmos,
+            to_vec3(&cop),
+            to_vec3(&s.force.into()),
+            MEASURED,
+        );
     }
+}
+
+/// The simulation's ground reaction per foot at the ghost's feet, and the kinematics' estimate at
+/// the kinematic robot's when the ghost shows the same time (at the live head the simulation is
+/// behind: the estimate of a past time would stand where the feet were).
+fn draw_simulated(
+    mut gizmos: Gizmos,
+    simulated: Res<SimulatedState>,
+    settings: Res<DynamicsSettings>,
+    toggles: Res<SceneToggles>,
+    shown: Res<Displayed>,
+) {
+    let (Some(sample), true) = (simulated.0, toggles.forces) else {
+        return;
+    };
+    let same_time = (shown.time - sample.time).abs() <= 2.0 * SAMPLE_INTERVAL_S;
+    // The ghost is drawn beside the kinematic robot when asked; its arrows go with it.
+    let ghost_offset = if settings.side_by_side {
+        Vec3::new(0.0, 0.0, SIDE_OFFSET_M as f32)
+    } else {
+        Vec3::ZERO
+    };
+    for foot in 0..2 {
+        for (source, colour, offset) in [
+            (ForceSource::Simulated, SIMULATED, ghost_offset),
+            (ForceSource::Kinematic, ESTIMATED, Vec3::ZERO),
+        ] {
+            if source == ForceSource::Kinematic && !same_time {
+                continue;
+            }
+            if let Some(GroundArrow { cop, force }) = sample.ground_force(source, foot) {
+                let cop = Vec3::from_array(cop) + offset;
+                draw_arrow(&mut gizmos, cop, Vec3::from_array(force), colour);
+            }
+        }
+    }
+}
+
+/// A ground reaction `force` [N] as an arrow from its centre of pressure `cop` [m].
+fn draw_arrow(gizmos: &mut Gizmos, cop: Vec3, force: Vec3, colour: Color) {
+    gizmos.arrow(cop, cop + force / NEWTONS_PER_M as f32, colour);
+    gizmos.sphere(Isometry3d::from_translation(cop), 0.015, colour);
 }

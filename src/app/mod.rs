@@ -46,6 +46,8 @@ pub enum Launch {
         model: Arc<Model>,
         /// Its marker set (named or detected) and subject.
         options: session::ReplayOptions,
+        /// Where the playhead opens (`None`: the first frame).
+        start_at: Option<session::StartAt>,
         cfg: SolverConfig,
         dynamics: DynamicsSettings,
     },
@@ -173,9 +175,13 @@ pub fn run(launch: Launch, screenshot: Option<ScreenshotPlan>) -> Result<(), Box
             opened,
             model,
             options,
+            start_at,
             cfg,
             dynamics,
         } => {
+            if let Some(at) = start_at {
+                app.insert_resource(at);
+            }
             // No live source: the live marker set is only the default one.
             let set = MarkerSet::report13(&model);
             app.add_plugins(MirrorRenderPlugin { screenshot })

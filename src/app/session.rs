@@ -17,7 +17,8 @@ use bip_model::plugin::{Robot, to_vec3};
 use bip_model::{Data, MarkerSet, NQ, Q, SetMatch, standing};
 use bip_posture::Subject;
 use bip_posture::plugin::PostureSolved;
-use bip_timeline::plugin::{SessionTimeline, TimelineSystems};
+use bip_timeline::playhead::PlayheadCommand;
+use bip_timeline::plugin::{PlayheadMessage, SessionTimeline, TimelineSystems};
 use bip_timeline::store::SolveSummary;
 use bip_timeline::{Mark, Timeline};
 use std::sync::Arc;
@@ -64,6 +65,43 @@ pub struct ReplayOptions {
     pub subject: Option<Subject>,
 }
 
+/// Where the playhead goes once the session on screen has frames (`view --at`): a time from its
+/// first frame [s]; the resource is removed once used.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub struct StartAt(f64);
+
+impl StartAt {
+    /// `seconds` after the first frame (finite, not negative).
+    pub fn new(seconds: f64) -> Result<Self, String> {
+        if seconds.is_finite() && seconds >= 0.0 {
+            Ok(Self(seconds))
+        } else {
+            Err(format!(
+                "--at {seconds}: a time in seconds from the first frame, ≥ 0"
+            ))
+        }
+    }
+}
+
+/// Seeks to [`StartAt`] (the last frame when the session is shorter).
+fn seek_start(
+    mut commands: Commands,
+    start: Option<Res<StartAt>>,
+    timeline: Option<Res<SessionTimeline>>,
+    mut playhead: MessageWriter<PlayheadMessage>,
+) {
+    let (Some(start), Some(timeline)) = (start, timeline) else {
+        return;
+    };
+    let store = &timeline.store;
+    let Some(t0) = store.time(0) else { return };
+    let k = (0..store.len())
+        .find(|&k| store.time(k).is_some_and(|t| t >= t0 + start.0 - 1e-9))
+        .unwrap_or(store.len() - 1);
+    playhead.write(PlayheadMessage(PlayheadCommand::Seek(k)));
+    commands.remove_resource::<StartAt>();
+}
+
 /// The frame on screen.
 #[derive(Resource, Default)]
 pub struct Displayed {
@@ -107,7 +145,8 @@ impl Plugin for SessionPlugin {
             )
             .add_systems(
                 Update,
-                (store_solved_frames, drain_background_solve).in_set(SessionSystems::Store),
+                (store_solved_frames, drain_background_solve, seek_start)
+                    .in_set(SessionSystems::Store),
             )
             .add_systems(Update, show_current_frame.in_set(SessionSystems::Show));
     }

@@ -356,6 +356,9 @@ pub struct ViewArgs {
     /// A recording (C3D, TRC or CSV), a posture file (`time,q1..q25` CSV as `solve` writes, or
     /// its `.mot`) or a saved session (its `.json`).
     pub file: PathBuf,
+    /// Open paused at this time, in seconds from the recording's first frame.
+    #[arg(long, value_name = "SECONDS")]
+    pub at: Option<f64>,
     #[command(flatten)]
     pub solve: SolveOptions,
     #[command(flatten)]
@@ -415,6 +418,7 @@ pub fn view(a: ViewArgs) -> CliResult {
             opened,
             model,
             options: crate::app::session::ReplayOptions { markers, subject },
+            start_at: a.at.map(crate::app::session::StartAt::new).transpose()?,
             cfg,
             dynamics,
         })
