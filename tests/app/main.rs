@@ -517,6 +517,29 @@ fn a_posture_file_replays_without_markers_and_its_mot_reads_back() {
 }
 
 #[test]
+fn view_at_opens_the_recording_paused_at_that_time() {
+    use bipmirror::app::session::StartAt;
+    let mut h = harness();
+    let rate = h.subject.rate_hz();
+    let rows: Vec<(f64, bip_model::Q)> = (0..600)
+        .map(|i| (10.0 + i as f64 / rate, h.subject.truth(i)))
+        .collect();
+    let series = bip_dynamics::series::PostureSeries::from_rows(rows).expect("series");
+    assert!(StartAt::new(-1.0).is_err() && StartAt::new(f64::NAN).is_err());
+    h.app
+        .world_mut()
+        .insert_resource(StartAt::new(0.5).expect("a time"));
+    enter_postures(h.app.world_mut(), "walk.csv".into(), &series);
+    h.app.update();
+    h.app.update();
+    // 0.5 s after the first frame (10 s), whatever the recording's own clock.
+    assert_eq!(h.shown().index, Some(300));
+    assert!(!h.app.world().contains_resource::<StartAt>(), "used once");
+    h.app.update();
+    assert_eq!(h.shown().index, Some(300), "paused there");
+}
+
+#[test]
 fn a_saved_session_opens_again_with_its_frames_and_settings() {
     let mut h = harness();
     h.arrive(40);
