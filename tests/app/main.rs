@@ -720,6 +720,21 @@ fn the_simulated_robot_follows_the_live_stream_and_scrubs_with_it() {
     assert_eq!(again, back, "the same input gives the same run");
 }
 
+/// Opens `rows` as a posture file named `name` and updates until it is simulated to its end.
+fn simulate_postures(h: &mut Harness, name: &str, rows: Vec<(f64, bip_model::Q)>) {
+    use bip_dynamics::plugin::Simulator;
+    let end = rows.last().expect("rows").0;
+    let series = bip_dynamics::series::PostureSeries::from_rows(rows).expect("series");
+    enter_postures(h.app.world_mut(), name.into(), &series);
+    update_until(h, "the recording to be simulated to its end", |w| {
+        w.resource::<Simulator>()
+            .worker
+            .status()
+            .simulated_until
+            .is_some_and(|t| t >= end - 0.01)
+    });
+}
+
 #[test]
 fn a_recording_is_simulated_on_its_postures_low_passed_zero_phase() {
     use bip_dynamics::plugin::Simulator;
@@ -739,16 +754,7 @@ fn a_recording_is_simulated_on_its_postures_low_passed_zero_phase() {
             (i as f64 / subject.rate_hz(), q)
         })
         .collect();
-    let end = rows.last().unwrap().0;
-    let series = bip_dynamics::series::PostureSeries::from_rows(rows).expect("series");
-    enter_postures(h.app.world_mut(), "noisy.csv".into(), &series);
-    update_until(&mut h, "the recording to be simulated to its end", |w| {
-        w.resource::<Simulator>()
-            .worker
-            .status()
-            .simulated_until
-            .is_some_and(|t| t >= end - 0.01)
-    });
+    simulate_postures(&mut h, "noisy.csv", rows);
     let sim = h.app.world().resource::<Simulator>();
     assert_eq!(sim.feed(), Feed::RECORDING);
     let track = sim.worker.track();
@@ -777,16 +783,7 @@ fn a_simulated_fall_is_marked_on_the_ghost_for_a_second() {
     let rows: Vec<(f64, bip_model::Q)> = (0..2400)
         .map(|i| (i as f64 / rate, h.subject.truth(i)))
         .collect();
-    let end = rows.last().unwrap().0;
-    let series = bip_dynamics::series::PostureSeries::from_rows(rows).expect("series");
-    enter_postures(h.app.world_mut(), "walk.csv".into(), &series);
-    update_until(&mut h, "the recording to be simulated to its end", |w| {
-        w.resource::<Simulator>()
-            .worker
-            .status()
-            .simulated_until
-            .is_some_and(|t| t >= end - 0.01)
-    });
+    simulate_postures(&mut h, "walk.csv", rows);
     let fall = {
         let sim = h.app.world().resource::<Simulator>();
         let track = sim.worker.track();
