@@ -157,7 +157,7 @@ impl FrameStore {
                 got: markers.len(),
             });
         }
-        if self.len % CHUNK_FRAMES == 0 {
+        if self.len.is_multiple_of(CHUNK_FRAMES) {
             self.raw.push(RawChunk {
                 time: Vec::with_capacity(CHUNK_FRAMES),
                 frame_no: Vec::with_capacity(CHUNK_FRAMES),
