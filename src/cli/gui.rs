@@ -166,13 +166,18 @@ impl Default for InputArgs {
     }
 }
 
+/// How long the synthetic subject of a live source or an emulator walks before it starts over
+/// [s]: a day, so that a stream never jumps back to the start of the walk (which the
+/// simulation beside it would see as a break).
+pub const WALK_S: f64 = 24.0 * 3600.0;
+
 impl InputArgs {
     /// The source these arguments describe (no subject: that is the solver's).
     pub fn spec(&self) -> Result<SourceSpec, CliError> {
         let subject = SubjectConfig {
             speed_mps: self.speed,
             noise_std_m: self.noise_mm / 1000.0,
-            duration_s: 24.0 * 3600.0,
+            duration_s: WALK_S,
             ..SubjectConfig::default()
         };
         let input = if let Some(port) = &self.port {
@@ -241,32 +246,20 @@ impl SourceArgs {
             .as_deref()
             .map(bip_posture::Subject::load)
             .transpose()?;
-        let mut set = match (&subject, self.solve.markers.as_deref()) {
-            (_, Some(name)) => marker_set(name, &model)?,
-            (Some(s), None) => marker_set(&s.marker_set, &model)?,
-            (None, None) => MarkerSet::report13(&model),
-        };
+        let (set, note) = crate::pipeline::recording::subject_set(
+            self.solve.markers.as_deref(),
+            subject.as_ref(),
+            &model,
+            || Ok(MarkerSet::report13(&model)),
+        )?;
+        if let Some(note) = note {
+            eprintln!("note: {note}");
+        }
         let cfg = self.solve.solver_config()?;
         let mut spec = self.input.spec()?;
-        if let Some(s) = &subject {
-            let (applied, unknown) = s.apply(&set);
-            if !unknown.is_empty() {
-                eprintln!(
-                    "note: subject markers not in set {}: {}",
-                    set.name(),
-                    unknown.join(" ")
-                );
-            }
-            set = applied;
-            spec.subject_dims = Some(s.dims);
-        }
+        spec.subject_dims = subject.map(|s| s.dims);
         Ok((spec, model, set, cfg))
     }
-}
-
-/// A built-in marker set by name, else a marker-set file.
-fn marker_set(name: &str, model: &Model) -> Result<MarkerSet, CliError> {
-    Ok(crate::pipeline::recording::named_set(name, model)?)
 }
 
 /// The simulated BIP beside the kinematic replay (the window and `run --headless`).

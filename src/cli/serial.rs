@@ -142,11 +142,12 @@ fn unpadded_feed(a: &EmulateArgs) -> Result<Box<dyn FrameFeed>, Box<dyn std::err
     }
     let cfg = SubjectConfig {
         rate_hz: a.rate,
+        duration_s: super::gui::WALK_S,
         ..SubjectConfig::default()
     };
     let mut subject = Subject::new(bip_model::Model::bip2000(), cfg)?;
     let (labels, rate) = (subject.labels(), subject.rate_hz());
-    // Loop the subject's walk for as long as the emulator runs.
+    // Walk on for as long as the emulator runs (starting over after a day).
     let frames = std::iter::from_fn(move || {
         subject.next().or_else(|| {
             subject.seek(0);

@@ -51,6 +51,33 @@ pub fn choose_set(
     }
 }
 
+/// The marker set `markers` names, else the one `subject` was calibrated with, else
+/// `unnamed()`; with the subject's marker offsets applied, and a note naming the subject's
+/// markers the set lacks. Live sources and recordings choose their set so.
+pub fn subject_set(
+    markers: Option<&str>,
+    subject: Option<&Subject>,
+    model: &Model,
+    unnamed: impl FnOnce() -> Result<MarkerSet, String>,
+) -> Result<(MarkerSet, Option<String>), String> {
+    let set = match markers.or(subject.map(|s| s.marker_set.as_str())) {
+        Some(name) => named_set(name, model)?,
+        None => unnamed()?,
+    };
+    let Some(subject) = subject else {
+        return Ok((set, None));
+    };
+    let (applied, unknown) = subject.apply(&set);
+    let note = (!unknown.is_empty()).then(|| {
+        format!(
+            "subject markers not in set {}: {}",
+            set.name(),
+            unknown.join(" ")
+        )
+    });
+    Ok((applied, note))
+}
+
 /// A solver for one recording, before and after its calibration.
 pub struct RecordingSolver {
     solver: Solver,
@@ -72,23 +99,12 @@ impl RecordingSolver {
         plan: &RecordingPlan,
         labels: &[String],
     ) -> Result<Self, String> {
-        let named = plan
-            .markers
-            .clone()
-            .or_else(|| plan.subject.as_ref().map(|s| s.marker_set.clone()));
-        let (mut set, _) = choose_set(named.as_deref(), labels, model)?;
-        let mut notes = Vec::new();
-        if let Some(s) = &plan.subject {
-            let (applied, unknown) = s.apply(&set);
-            if !unknown.is_empty() {
-                notes.push(format!(
-                    "subject markers not in set {}: {}",
-                    set.name(),
-                    unknown.join(" ")
-                ));
-            }
-            set = applied;
-        }
+        let (set, note) = subject_set(
+            plan.markers.as_deref(),
+            plan.subject.as_ref(),
+            model,
+            || choose_set(None, labels, model).map(|(set, _)| set),
+        )?;
         let solver =
             Solver::try_new(model.clone(), set.clone(), plan.cfg).map_err(|e| e.to_string())?;
         solver.check_labels(labels).map_err(|e| e.to_string())?;
@@ -99,7 +115,7 @@ impl RecordingSolver {
             set,
             cfg: plan.cfg,
             subject_dims: plan.subject.as_ref().map(|s| s.dims),
-            notes,
+            notes: note.into_iter().collect(),
         })
     }
 

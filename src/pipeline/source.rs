@@ -193,7 +193,8 @@ impl Source {
             labels,
             labelling: true,
         };
-        match input {
+        let mut emulator = None;
+        let (name, producer, handled) = match input {
             Input::Emulated(cfg) => {
                 let subject = Subject::new(model, cfg)?;
                 let (labels, rate_hz) = (subject.labels(), subject.rate_hz());
@@ -211,10 +212,12 @@ impl Source {
                     ..DriverConfig::default()
                 };
                 let tracker = Tracker::connect(&path.to_string_lossy(), &driver)?;
-                let name = format!("built-in emulated NDI tracker on {}", path.display());
-                let mut source = Source::from_driver(name, tracker, &frames, by_source(false))?;
-                source.emulator = Some(handle);
-                Ok(source)
+                emulator = Some(handle);
+                (
+                    format!("built-in emulated NDI tracker on {}", path.display()),
+                    Producer::Tracker(tracker),
+                    by_source(false),
+                )
             }
             Input::Device {
                 port,
@@ -233,10 +236,9 @@ impl Source {
                     ..DriverConfig::default()
                 };
                 let tracker = Tracker::connect(&port, &driver)?;
-                Source::from_driver(
+                (
                     format!("NDI tracker on {port}"),
-                    tracker,
-                    &frames,
+                    Producer::Tracker(tracker),
                     by_source(true),
                 )
             }
@@ -247,75 +249,53 @@ impl Source {
                     ..QtmConfig::default()
                 };
                 let src = bip_capture::qtm::connect(&addr, &cfg)?;
-                Source::from_network("QTM", src, &frames, by_source(false))
+                (
+                    format!("QTM: {}", src.stats().server),
+                    Producer::Network(src),
+                    by_source(false),
+                )
             }
             Input::NatNet { addr } => {
                 let src = bip_capture::natnet::connect(&addr, &NatNetConfig::default())?;
-                Source::from_network("NatNet", src, &frames, Handled::default())
+                (
+                    format!("NatNet: {}", src.stats().server),
+                    Producer::Network(src),
+                    Handled::default(),
+                )
             }
             Input::Replay { path, speed } => {
                 if !(speed.is_finite() && speed > 0.0) {
                     return Err(SourceError::ReplaySpeed(speed));
                 }
                 let mut rec = bip_capture::files::read(&path, &ReadOptions::default())?;
-                let rate_hz = rec.rate_hz * speed;
-                rec.rate_hz = rate_hz;
-                let stage = Stage::new(&frames, rec.labels.clone(), Handled::default())?;
-                let replay = Replay::new(rec, Pace::OwnRate);
-                Source::spawn(
+                rec.rate_hz *= speed;
+                let (labels, rate_hz) = (rec.labels.clone(), rec.rate_hz);
+                (
                     format!("replay of {} at {speed}x", path.display()),
-                    rate_hz,
-                    stage,
-                    move |out, s, c| forward_replay(replay, out, s, c),
+                    Producer::Replay {
+                        replay: Replay::new(rec, Pace::OwnRate),
+                        labels,
+                        rate_hz,
+                    },
+                    Handled::default(),
                 )
             }
-            Input::Synthetic(cfg) => {
-                let subject = Subject::new(model, cfg)?;
-                let rate_hz = subject.rate_hz();
-                let stage = Stage::new(&frames, subject.labels(), Handled::default())?;
-                Source::spawn(
-                    "synthetic subject (direct)".into(),
-                    rate_hz,
-                    stage,
-                    move |out, s, c| pace_subject(subject, out, s, c),
-                )
-            }
-        }
+            Input::Synthetic(cfg) => (
+                "synthetic subject (direct)".into(),
+                Producer::Subject(Subject::new(model, cfg)?),
+                Handled::default(),
+            ),
+        };
+        let stage = Stage::new(&frames, producer.labels(), handled)?;
+        let mut source = Source::spawn(name, stage, producer)?;
+        source.emulator = emulator;
+        Ok(source)
     }
 
-    /// A network client's source, named after the protocol and the server.
-    fn from_network(
-        protocol: &str,
-        src: NetSource,
-        frames: &FrameOptions,
-        handled: Handled,
-    ) -> Result<Source, SourceError> {
-        let name = format!("{protocol}: {}", src.stats().server);
-        Source::from_driver(name, src, frames, handled)
-    }
-
-    /// A source reading a connected driver: a thread stamps each frame as the driver hands it
-    /// over and keeps the driver's counters.
-    fn from_driver<St: DriverStats>(
-        name: String,
-        driver: ReaderHandle<St>,
-        frames: &FrameOptions,
-        handled: Handled,
-    ) -> Result<Source, SourceError> {
-        let rate_hz = driver.rate_hz();
-        let stage = Stage::new(frames, driver.labels(), handled)?;
-        Source::spawn(name, rate_hz, stage, move |out, s, c| {
-            forward(driver, out, s, c)
-        })
-    }
-
-    /// A source whose frames `produce` sends from its own thread until told to stop.
-    fn spawn(
-        name: String,
-        rate_hz: f64,
-        stage: Stage,
-        produce: impl FnOnce(&mut Outlet, &AtomicBool, &SourceCounters) + Send + 'static,
-    ) -> Result<Source, SourceError> {
+    /// A source whose frames `producer` sends through `stage` from its own thread until told to
+    /// stop.
+    fn spawn(name: String, stage: Stage, producer: Producer) -> Result<Source, SourceError> {
+        let rate_hz = producer.rate_hz();
         let (tx, rx) = bounded(QUEUE);
         let stop = Arc::new(AtomicBool::new(false));
         let counters = Arc::new(SourceCounters::default());
@@ -324,7 +304,7 @@ impl Source {
         let mut outlet = Outlet { tx, stage };
         let thread = std::thread::Builder::new()
             .name(format!("source: {name}"))
-            .spawn(move || produce(&mut outlet, &s, &c))?;
+            .spawn(move || producer.run(&mut outlet, &s, &c))?;
         Ok(Source {
             name,
             rate_hz,
@@ -366,6 +346,52 @@ impl Drop for Source {
 struct Handled {
     labels: bool,
     labelling: bool,
+}
+
+/// What a source's thread reads its frames from.
+enum Producer {
+    /// An NDI tracker (its driver has a reader thread of its own).
+    Tracker(Tracker),
+    /// A QTM or NatNet client (the same).
+    Network(NetSource),
+    /// A recording, paced at `rate_hz`.
+    Replay {
+        replay: Replay,
+        labels: Arc<[String]>,
+        rate_hz: f64,
+    },
+    /// The synthetic subject, paced in real time.
+    Subject(Subject),
+}
+
+impl Producer {
+    fn labels(&self) -> Arc<[String]> {
+        match self {
+            Producer::Tracker(d) => d.labels(),
+            Producer::Network(d) => d.labels(),
+            Producer::Replay { labels, .. } => labels.clone(),
+            Producer::Subject(s) => s.labels(),
+        }
+    }
+
+    fn rate_hz(&self) -> f64 {
+        match self {
+            Producer::Tracker(d) => d.rate_hz(),
+            Producer::Network(d) => d.rate_hz(),
+            Producer::Replay { rate_hz, .. } => *rate_hz,
+            Producer::Subject(s) => s.rate_hz(),
+        }
+    }
+
+    /// Hands the frames over until told to stop (or the producer ends).
+    fn run(self, out: &mut Outlet, stop: &AtomicBool, counters: &SourceCounters) {
+        match self {
+            Producer::Tracker(d) => forward(d, out, stop, counters),
+            Producer::Network(d) => forward(d, out, stop, counters),
+            Producer::Replay { replay, .. } => forward_replay(replay, out, stop, counters),
+            Producer::Subject(s) => pace_subject(s, out, stop, counters),
+        }
+    }
 }
 
 /// The one place every source's frames pass through: new labels, labelling by prediction,

@@ -1,7 +1,8 @@
 //! Live sources through the command line: `record` from the QTM and NatNet emulators (every
 //! frame the server sent, in order, to a C3D that ezc3d opens), `floor` measuring a tilted
-//! tracker's lab from a replayed recording, and the options every source shares refused
-//! cleanly when wrong.
+//! tracker's lab from a replayed recording, the simulation beside a network source across the
+//! breaks of a looped recording, and the options every source shares refused cleanly when
+//! wrong.
 
 use super::bipmirror;
 use bip_capture::files::{Format, ReadOptions, Recording};
@@ -19,8 +20,9 @@ struct Emulator {
 }
 
 impl Emulator {
-    /// `bipmirror emulate --qtm|--natnet` on a free loopback port: its address, printed first.
-    fn start(kind: &str) -> Emulator {
+    /// `bipmirror emulate --qtm|--natnet [extra]` on a free loopback port: its address, printed
+    /// first.
+    fn start(kind: &str, extra: &[&str]) -> Emulator {
         let mut child = Command::new(env!("CARGO_BIN_EXE_bipmirror"))
             .args([
                 "emulate",
@@ -30,6 +32,7 @@ impl Emulator {
                 "--seconds",
                 "60",
             ])
+            .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
@@ -84,7 +87,7 @@ fn is_the_walk(rec: &Recording, tol: f64) -> u64 {
             gaps += 1;
             continue;
         }
-        let j = (start + k as u64) % subject.len();
+        let j = start + k as u64;
         let d = distance(&f.markers, &subject.frame(j).markers);
         assert!(d < tol, "recorded frame {k} is {d} m from walk frame {j}");
     }
@@ -95,7 +98,7 @@ fn is_the_walk(rec: &Recording, tol: f64) -> u64 {
 fn record_from_qtm_and_natnet_keeps_every_frame_in_a_c3d_ezc3d_opens() {
     let dir = tempfile::tempdir().expect("temp dir");
     for kind in ["--qtm", "--natnet"] {
-        let emu = Emulator::start(kind);
+        let emu = Emulator::start(kind, &[]);
         let out = dir.path().join(format!("{}.c3d", &kind[2..]));
         let run = bipmirror(&[
             "record",
@@ -160,6 +163,43 @@ fn record_from_qtm_and_natnet_keeps_every_frame_in_a_c3d_ezc3d_opens() {
                 .all(|m| m.as_u64() == Some(lost)),
             "{kind}: {e}"
         );
+    }
+}
+
+/// A QTM and a NatNet server streaming a one-second walk over and over (the subject jumps
+/// 1.2 m back every second): `run --headless` simulates beside the stream, starting again after
+/// each break, and the robot neither falls nor needs forces of another order than beside the
+/// built-in NDI source (231 N RMS, docs/performance.md; 57 kN RMS and 24 falls in 30 s when the
+/// simulation tracked through the jumps).
+#[test]
+fn the_simulation_beside_a_network_source_starts_again_where_a_looped_walk_jumps() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let walk = dir.path().join("walk.c3d");
+    let mut subject = Subject::new(bip_model::Model::bip2000(), SubjectConfig::default())
+        .expect("the synthetic subject");
+    let frames = (0..600).map(|k| subject.frame(k)).collect();
+    let rec = Recording::new(subject.labels(), 600.0, frames, Format::C3d);
+    bip_capture::files::write(&walk, &rec).expect("write the walk");
+    for kind in ["--qtm", "--natnet"] {
+        let emu = Emulator::start(kind, &["--recording", path_str(&walk)]);
+        let run = bipmirror(&[
+            "run",
+            "--headless",
+            kind,
+            &emu.addr,
+            "--seconds",
+            "4",
+            "--json",
+        ]);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "{kind}: {stderr}");
+        let j: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON figures");
+        let sim = &j["simulation"];
+        let figure = |key: &str| sim[key].as_f64().unwrap_or_else(|| panic!("{key}: {j}"));
+        assert!(figure("restarts") >= 1.0, "{kind}: {j}");
+        assert_eq!(figure("falls"), 0.0, "{kind}: {j}");
+        assert!(figure("residual_n_rms") < 2000.0, "{kind}: {j}");
+        assert!(figure("pelvis_rms_mm") < 50.0, "{kind}: {j}");
     }
 }
 
