@@ -208,6 +208,62 @@ const ANCHOR_HORIZON: f64 = 50.0;
 /// An anchor is kept only within this factor of the best one's (squared) distance.
 const ANCHOR_SPREAD: f64 = 4.0;
 
+/// Frames over which the distance of two labels is averaged (exponentially weighted).
+const RIGID_WINDOW: f64 = 600.0;
+
+/// Frames two labels must have been seen together before their distance is trusted.
+const RIGID_SEEN: u32 = 120;
+
+/// Two labels whose distance varies less than this (standard deviation) are on one rigid
+/// segment [m] (noise of 0.5 mm a coordinate gives 0.7 mm; a joint between them, centimetres).
+const RIGID_STD_M: f64 = 0.003;
+
+/// Most rigid partners whose distances place a lost label.
+const PARTNERS: usize = 3;
+
+/// Weight of the dead-reckoned position against the partners' distances: it only decides
+/// what they leave free (the turn about the line through two partners).
+const PRIOR_WEIGHT: f64 = 0.01;
+
+/// Gauss-Newton iterations of that fit.
+const FIT_ITERATIONS: usize = 4;
+
+/// A lost label is re-acquired by its distances to two or more rigid partners when they match
+/// within three deviations plus this [m] ...
+const RIGID_MATCH_M: f64 = 0.002;
+
+/// ... anywhere this many tracking gates from where it was reckoned to be.
+const RIGID_REACH: f64 = 8.0;
+
+/// The running mean and variance of the distance between two labels.
+#[derive(Clone, Copy, Default)]
+struct PairDistance {
+    mean: f64,
+    var: f64,
+    seen: u32,
+}
+
+impl PairDistance {
+    fn observe(&mut self, d: f64) {
+        if self.seen == 0 {
+            self.mean = d;
+        } else {
+            let a = 1.0 / RIGID_WINDOW;
+            let delta = d - self.mean;
+            self.mean += a * delta;
+            self.var = (1.0 - a) * (self.var + a * delta * delta);
+        }
+        self.seen = self.seen.saturating_add(1);
+    }
+
+    /// The distance and its standard deviation, if the two labels have kept it (one rigid
+    /// segment).
+    fn rigid(&self) -> Option<(f64, f64)> {
+        (self.seen >= RIGID_SEEN && self.var <= RIGID_STD_M * RIGID_STD_M)
+            .then(|| (self.mean, self.var.sqrt()))
+    }
+}
+
 /// Constant-velocity tracks of a stream's labels, used to label the next frame's unlabelled
 /// markers: the history of each label, its prediction, and the [`Labeller`] workspace (sized
 /// once: labelling a frame allocates nothing).
@@ -217,11 +273,18 @@ const ANCHOR_SPREAD: f64 = 4.0;
 /// position moves each frame by the mean displacement of its anchors, the (up to three) labels
 /// seen in consecutive frames nearest to it in position and velocity (distance plus
 /// [`ANCHOR_HORIZON`] frames of relative motion, so the other leg passing by is not one),
-/// chosen again every frame, so an anchor lost in turn is replaced by the nearest label seen. It is re-acquired
+/// chosen again every frame, so an anchor lost in turn is replaced by the nearest label seen.
+/// The tracks also learn which labels keep their distances (one rigid segment: a foot's toes
+/// and ankle, a knee and the hip or the ankle; [`RIGID_STD_M`] over [`RIGID_WINDOW`] frames):
+/// the moved estimate is then fitted to the distances of the lost label from its partners in
+/// view, which follows the segment's turns where anchors only translate. It is re-acquired
 /// after the tracked labels are served, among the candidates left over that are not within the
-/// gate of a tracked prediction, within [`Tracks::reacquire_factor`] × the gate. With no anchor
-/// at all the last position is held for [`MAX_AGE`] frames. So a marker hidden for longer than
-/// any hold comes back with its label as long as markers near it are tracked.
+/// gate of a tracked prediction: the one at its distances from two or more partners (within
+/// [`RIGID_REACH`] gates of the estimate: two partners leave the turn about the line through
+/// them free, and the estimate drifts along it), else the nearest within
+/// [`Tracks::reacquire_factor`] × the gate. With no anchor at all the last position is held for
+/// [`MAX_AGE`] frames. So a marker hidden for longer than any hold comes back with its label as
+/// long as markers near it are tracked.
 pub struct Tracks {
     prev: Vec<Option<Point3<f64>>>,
     prev2: Vec<Option<Point3<f64>>>,
@@ -231,6 +294,8 @@ pub struct Tracks {
     anchors: Vec<[Option<usize>; ANCHORS]>,
     /// This frame's displacement of each label seen in this and the previous frame.
     moved: Vec<Option<nalgebra::Vector3<f64>>>,
+    /// Distance of every pair of labels seen together (`i * n + j`, `i < j`).
+    pairs: Vec<PairDistance>,
     predicted: Vec<Option<Point3<f64>>>,
     lost_predicted: Vec<Option<Point3<f64>>>,
     assignment: Vec<Option<usize>>,
@@ -253,6 +318,7 @@ impl Tracks {
             reckoned: vec![None; n],
             anchors: vec![[None; ANCHORS]; n],
             moved: vec![None; n],
+            pairs: vec![PairDistance::default(); n * n],
             predicted: vec![None; n],
             lost_predicted: vec![None; n],
             assignment: vec![None; n],
@@ -304,6 +370,103 @@ impl Tracks {
         });
     }
 
+    fn pair(&self, i: usize, j: usize) -> &PairDistance {
+        &self.pairs[i.min(j) * self.prev.len() + i.max(j)]
+    }
+
+    /// The candidate left over for re-acquisition that lost label `i` fits by its distances to
+    /// the labels on its segment tracked in this frame (two of them at least, every one within
+    /// three deviations plus [`RIGID_MATCH_M`]), the best fit no farther than `reach` from its
+    /// reckoned position.
+    fn rigid_match(&self, i: usize, candidates: &[Point3<f64>], reach: f64) -> Option<Point3<f64>> {
+        let reckoned = self.lost_predicted[i]?;
+        let mut best: Option<(f64, Point3<f64>)> = None;
+        for &p in &self.rest {
+            if (p - reckoned).norm() > reach {
+                continue;
+            }
+            let (mut partners, mut worst) = (0, 0.0f64);
+            for (j, a) in self.assignment.iter().enumerate() {
+                let (Some(c), Some((d, std))) = (*a, self.pair(i, j).rigid()) else {
+                    continue;
+                };
+                let misfit = ((p - candidates[c]).norm() - d).abs();
+                if misfit > 3.0 * std + RIGID_MATCH_M {
+                    partners = 0;
+                    break;
+                }
+                partners += 1;
+                worst = worst.max(misfit);
+            }
+            if partners >= 2 && best.is_none_or(|(w, _)| worst < w) {
+                best = Some((worst, p));
+            }
+        }
+        best.map(|(_, p)| p)
+    }
+
+    /// Where lost label `i` is, from `guess`: at the distances it kept from the labels on its
+    /// segment ([`PairDistance::rigid`]) seen in `markers`, the nearest [`PARTNERS`] of them
+    /// (a least-squares fit held to `guess` only in what they leave free). Without partners,
+    /// `guess`.
+    fn fit_to_partners(
+        &self,
+        i: usize,
+        guess: Point3<f64>,
+        markers: &[Option<Point3<f64>>],
+    ) -> Point3<f64> {
+        let width = self.prev.len();
+        let mut partners: [Option<(Point3<f64>, f64)>; PARTNERS] = [None; PARTNERS];
+        for (j, m) in markers.iter().enumerate().take(width) {
+            let (Some(at), true) = (m, j != i) else {
+                continue;
+            };
+            let Some((d, _)) = self.pair(i, j).rigid() else {
+                continue;
+            };
+            // Insertion into the short list sorted by distance.
+            let mut item = Some((*at, d));
+            for slot in &mut partners {
+                match (*slot, item) {
+                    (None, _) => {
+                        *slot = item;
+                        break;
+                    }
+                    (Some(s), Some(it)) if it.1 < s.1 => {
+                        *slot = item;
+                        item = Some(s);
+                    }
+                    _ => {}
+                }
+            }
+        }
+        if partners[0].is_none() {
+            return guess;
+        }
+        let mut p = guess;
+        for _ in 0..FIT_ITERATIONS {
+            let mut h = nalgebra::Matrix3::identity() * PRIOR_WEIGHT;
+            let mut g = (p - guess) * PRIOR_WEIGHT;
+            for &(at, d) in partners.iter().flatten() {
+                let r = p - at;
+                let len = r.norm();
+                if len < 1e-9 {
+                    continue;
+                }
+                let u = r / len;
+                h += u * u.transpose();
+                g += u * (len - d);
+            }
+            let Some(step) = h.lu().solve(&g) else { break };
+            p -= step;
+        }
+        if p.coords.iter().all(|x| x.is_finite()) {
+            p
+        } else {
+            guess
+        }
+    }
+
     /// Labels `candidates` into `out` (one slot per label). Without any prediction (the
     /// start, or every label lost for long) the candidates are taken in order when their count
     /// fits, and `None` is returned; otherwise the counts of the assignment.
@@ -350,6 +513,12 @@ impl Tracks {
                     self.rest_index.push(c);
                 }
             }
+            // A lost label that fits a candidate by its rigid distances is reckoned there.
+            for i in 0..self.lost_predicted.len() {
+                if let Some(p) = self.rigid_match(i, candidates, gate_m * RIGID_REACH) {
+                    self.lost_predicted[i] = Some(p);
+                }
+            }
             // The wider gate must not widen what counts as an ambiguous swap (the margin is
             // a fraction of the gate²): two markers the tracking pass tells apart are told
             // apart here too, so labels withdrawn where the feet pass come back.
@@ -392,6 +561,15 @@ impl Tracks {
     #[allow(clippy::needless_range_loop)] // several per-label arrays indexed together
     pub fn observe(&mut self, markers: &[Option<Point3<f64>>]) {
         let n = self.prev.len().min(markers.len());
+        let width = self.prev.len();
+        for i in 0..n {
+            let Some(a) = markers[i] else { continue };
+            for j in i + 1..n {
+                if let Some(b) = markers[j] {
+                    self.pairs[i * width + j].observe((a - b).norm());
+                }
+            }
+        }
         for j in 0..n {
             self.moved[j] = match (markers[j], self.prev[j], self.age[j]) {
                 (Some(now), Some(before), 0) => Some(now - before),
@@ -420,12 +598,9 @@ impl Tracks {
                     count += 1.0;
                 }
             }
-            self.reckoned[i] = Some(if count > 0.0 {
-                let v = shift / count;
-                (at + v, v)
-            } else {
-                (at, nalgebra::Vector3::zeros())
-            });
+            let shifted = if count > 0.0 { at + shift / count } else { at };
+            let now = self.fit_to_partners(i, shifted, markers);
+            self.reckoned[i] = Some((now, now - at));
         }
         for (i, m) in markers.iter().enumerate().take(self.prev.len()) {
             match m {

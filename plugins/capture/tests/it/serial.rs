@@ -192,7 +192,6 @@ fn swapped_tool_markers_are_relabelled_by_prediction() {
 /// again within 2 frames of being seen again. (Losses that overlap along a leg, toe then ankle
 /// then knee, are not covered: the dead reckoning then drifts; see docs/protocol.md.)
 #[test]
-#[ignore = "fails (issue 11, open): T01, T02 and T06, hidden 300 frames, are labelled again only 95-210 frames after they reappear (their dead reckoning drifted beyond the re-acquisition gate); the toes passing 7.5 mm apart are no longer withdrawn as a swap"]
 fn labelling_survives_shuffled_strays_and_markers_lost_for_long() {
     use bip_capture::ndi::emulator::IterFeed;
     use bip_capture::synthetic::{Subject, SubjectConfig};
