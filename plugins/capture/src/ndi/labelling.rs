@@ -749,6 +749,48 @@ mod tests {
         }
     }
 
+    /// A marker on a bar turning about the line through two others, hidden 300 frames while
+    /// the bar turns 0.9 rad: its neighbours do not move, so its estimate stays where it was
+    /// lost, 17 cm from where it comes back; a ghost appears 5 cm from the estimate. The
+    /// marker is re-acquired on the frame it reappears, by its distances to the two, and the
+    /// ghost is left alone.
+    #[test]
+    fn a_marker_turning_about_its_partners_is_reacquired_by_its_distances() {
+        let at = |k: usize| {
+            let a = 0.003 * k as f64;
+            [
+                p(0.0, 0.0, 0.0),
+                p(0.3, 0.0, 0.0),
+                p(0.15, 0.2 * a.cos(), 0.2 * a.sin()),
+                p(1.0 + 0.001 * k as f64, 0.5, 0.0),
+            ]
+        };
+        let hidden = |k: usize| (200..500).contains(&k);
+        let ghost = at(200)[2] + nalgebra::Vector3::new(0.05, 0.0, 0.0);
+        let mut tracks = Tracks::new(4);
+        let mut out = [None; 4];
+        for k in 0..600 {
+            let truth = at(k);
+            let mut cand: Vec<_> = (0..4)
+                .filter(|&i| i != 2 || !hidden(k))
+                .map(|i| truth[i])
+                .collect();
+            if k >= 500 {
+                cand.insert(0, ghost);
+            }
+            out.fill(None);
+            tracks.label(&cand, 0.03, &mut out);
+            for (i, slot) in out.iter().enumerate() {
+                if i == 2 && hidden(k) {
+                    assert_eq!(*slot, None, "frame {k}");
+                } else {
+                    assert_eq!(*slot, Some(truth[i]), "frame {k}: label {i}");
+                }
+            }
+            tracks.observe(&out);
+        }
+    }
+
     #[test]
     fn empty_inputs() {
         let mut a = [Some(3); 2];
