@@ -55,6 +55,8 @@ struct Link {
     cos_alpha: f64,
     sin_alpha: f64,
     theta: Affine,
+    /// sin θ, cos θ when θ does not depend on q (computed once instead of every call).
+    fixed_theta: Option<(f64, f64)>,
     r: Affine,
     lambda: Affine,
     mass: f64,
@@ -139,6 +141,7 @@ impl InverseDynamics {
                     cos_alpha: f.alpha().cos(),
                     sin_alpha: f.alpha().sin(),
                     theta: *f.theta(),
+                    fixed_theta: f.theta().is_constant().then(|| f.theta().c.sin_cos()),
                     r: *f.r(),
                     lambda: *f.lambda(),
                     mass: b.mass,
@@ -197,7 +200,7 @@ impl InverseDynamics {
         for j in 1..self.links.len() {
             let l = &self.links[j];
             let rp = self.rot[l.parent];
-            let (st, ct) = l.theta.eval(q).sin_cos();
+            let (st, ct) = l.fixed_theta.unwrap_or_else(|| l.theta.eval(q).sin_cos());
             let (x, y, z) = (rp.column(0), rp.column(1), rp.column(2));
             let a1 = y * l.cos_alpha + z * l.sin_alpha;
             let zj = z * l.cos_alpha - y * l.sin_alpha;

@@ -16,8 +16,9 @@
 //! filter's [`ReferenceFilter::delay_s`]. Recordings are best filtered zero-phase before they are
 //! fed ([`crate::series`]), with [`ReferenceFilter::None`].
 //!
-//! Memory: the track is 179 MB per simulated hour. The postures are kept too (544 B each, 392 MB
-//! per hour at 200 Hz): all of them for a recording (a restart anywhere, new settings from the
+//! Memory: the track is 196 MB per simulated hour. The postures are kept too (208 B each with
+//! their rates computed when sampled, 150 MB per hour at 200 Hz; 544 B with the rates a causal
+//! filter gives): all of them for a recording (a restart anywhere, new settings from the
 //! start), only the last [`Feed::keep_reference_s`] behind the simulated time for a live stream
 //! ([`Feed::LIVE`]: 60 s, forgotten in 60 s pieces, so at most 18 MB however long it runs);
 //! restarts and new settings then start at the oldest posture kept at the earliest.

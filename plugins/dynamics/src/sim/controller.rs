@@ -60,16 +60,17 @@ pub struct AssistGains {
 }
 
 impl Default for AssistGains {
-    /// 100 kN/m, 10 kN·s/m; 10 kN·m/rad, 1 kN·m·s/rad; at most 1000 N (about BIP's weight) and
-    /// 1000 N·m. The earlier 500 N / 200 N·m sat at their bounds on the walks (the synthetic
-    /// walk's own residual moment peaks at 300 N·m), the pelvis 25 mm off (`docs/dynamics.md`).
+    /// 150 kN/m, 15 kN·s/m; 15 kN·m/rad, 1.5 kN·m·s/rad; at most 2000 N (about twice BIP's
+    /// weight) and 1000 N·m. The walks' pelvis drops at up to 2.5 g before heel strike, which
+    /// 1000 N could not pull (the pelvis 13–14 mm off; 500 N / 200 N·m before that: 25 mm), see
+    /// `docs/dynamics.md`.
     fn default() -> Self {
         Self {
-            kp: 100_000.0,
-            kd: 10_000.0,
-            kr: 10_000.0,
-            dr: 1_000.0,
-            force_max: 1000.0,
+            kp: 150_000.0,
+            kd: 15_000.0,
+            kr: 15_000.0,
+            dr: 1_500.0,
+            force_max: 2000.0,
             moment_max: 1000.0,
         }
     }
@@ -164,12 +165,12 @@ mod tests {
         let g = AssistGains::default();
         let none = (Vector3::zeros(), Vector3::zeros());
         let (f, m) = assist(&g, &at(0.0), &at(0.001), none);
-        assert!((f.x - 100.0).abs() < 1e-9 && m.norm() == 0.0);
+        assert!((f.x - g.kp * 0.001).abs() < 1e-9 && m.norm() == 0.0);
         let (f, _) = assist(&g, &at(0.0), &at(1.0), none);
         assert!((f.norm() - g.force_max).abs() < 1e-9);
         let ff = (Vector3::new(0.0, 100.0, 0.0), Vector3::new(0.0, 0.0, -30.0));
         let (f, m) = assist(&g, &at(0.0), &at(0.001), ff);
-        assert!((f - Vector3::new(100.0, 100.0, 0.0)).norm() < 1e-9);
+        assert!((f - Vector3::new(g.kp * 0.001, 100.0, 0.0)).norm() < 1e-9);
         assert!((m - ff.1).norm() < 1e-12);
     }
 }

@@ -4,6 +4,11 @@
 //! Derivatives come from the caller (a filtered series) or, by default, from central differences
 //! on the (possibly non-uniform) time grid; the body dimensions q22..q25 of the first posture are
 //! the robot's, for the whole series.
+//!
+//! Central differences are not stored: they are computed from the neighbouring postures when a
+//! sample needs them (208 bytes a posture instead of 544 with its rates, so an hour of a recording
+//! at 200 Hz keeps 150 MB of postures instead of 392 MB), with the same arithmetic as when they
+//! were stored, so the samples are the same bits.
 
 use bip_model::{DIMS_START, NQ, Q};
 
@@ -38,13 +43,28 @@ pub struct RefSample {
     pub qdd: [f64; NV],
 }
 
+/// Velocities and accelerations of q1..q21 at one posture.
+type Rates = ([f64; NV], [f64; NV]);
+
+/// Where a [`Reference`]'s rates come from.
+#[derive(Clone, Debug)]
+enum Derivatives {
+    /// Central differences on the postures, computed when sampled; `head` holds the first
+    /// posture's rates when earlier postures were forgotten (they were differenced with them).
+    Central { head: Option<Rates> },
+    /// Given (or pushed) per posture.
+    Stored {
+        qd: Vec<[f64; NV]>,
+        qdd: Vec<[f64; NV]>,
+    },
+}
+
 /// Postures with their derivatives, strictly increasing in time.
 #[derive(Clone, Debug)]
 pub struct Reference {
     time: Vec<f64>,
     q: Vec<Q>,
-    qd: Vec<[f64; NV]>,
-    qdd: Vec<[f64; NV]>,
+    rates: Derivatives,
 }
 
 impl Reference {
@@ -52,17 +72,11 @@ impl Reference {
     /// Rows in errors are 0-based posture indices.
     pub fn new(time: Vec<f64>, q: Vec<Q>) -> Result<Self, ReferenceError> {
         check(&time, &q)?;
-        let n = time.len();
-        let mut r = Self {
-            qd: vec![[0.0; NV]; n],
-            qdd: vec![[0.0; NV]; n],
+        Ok(Self {
             time,
             q,
-        };
-        for i in 0..n {
-            r.differentiate(i);
-        }
-        Ok(r)
+            rates: Derivatives::Central { head: None },
+        })
     }
 
     /// A series whose velocities and accelerations were computed elsewhere (e.g. filtered).
@@ -90,7 +104,11 @@ impl Reference {
                 });
             }
         }
-        Ok(Self { time, q, qd, qdd })
+        Ok(Self {
+            time,
+            q,
+            rates: Derivatives::Stored { qd, qdd },
+        })
     }
 
     /// Appends a posture (live feeding): checked like [`Reference::new`]; the derivatives of the
@@ -102,10 +120,17 @@ impl Reference {
         q[DIMS_START..].copy_from_slice(&self.q[0][DIMS_START..]);
         self.time.push(time);
         self.q.push(q);
-        self.qd.push([0.0; NV]);
-        self.qdd.push([0.0; NV]);
-        for i in row.saturating_sub(2)..=row {
-            self.differentiate(i);
+        match &mut self.rates {
+            // The first posture's rates are differenced again once it has a new neighbour.
+            Derivatives::Central { head } if row <= 2 => *head = None,
+            Derivatives::Central { .. } => {}
+            Derivatives::Stored { qd, qdd } => {
+                qd.push([0.0; NV]);
+                qdd.push([0.0; NV]);
+                for i in row.saturating_sub(2)..=row {
+                    (qd[i], qdd[i]) = central(&self.time, &self.q, i);
+                }
+            }
         }
         Ok(())
     }
@@ -130,10 +155,17 @@ impl Reference {
         }
         let mut q = q;
         q[DIMS_START..].copy_from_slice(&self.q[0][DIMS_START..]);
+        if let Derivatives::Central { .. } = self.rates {
+            let n = self.time.len();
+            let (v, a) = (0..n).map(|i| self.rates_at(i)).unzip();
+            self.rates = Derivatives::Stored { qd: v, qdd: a };
+        }
+        if let Derivatives::Stored { qd: v, qdd: a } = &mut self.rates {
+            v.push(qd);
+            a.push(qdd);
+        }
         self.time.push(time);
         self.q.push(q);
-        self.qd.push(qd);
-        self.qdd.push(qdd);
         Ok(())
     }
 
@@ -142,18 +174,30 @@ impl Reference {
     pub fn forget_before(&mut self, t: f64) {
         let k = self.time.partition_point(|&x| x <= t).saturating_sub(1);
         if k > 0 {
+            match &mut self.rates {
+                Derivatives::Central { .. } => {
+                    let first = self.rates_at(k);
+                    self.rates = Derivatives::Central { head: Some(first) };
+                }
+                Derivatives::Stored { qd, qdd } => {
+                    qd.drain(..k);
+                    qdd.drain(..k);
+                }
+            }
             self.time.drain(..k);
             self.q.drain(..k);
-            self.qd.drain(..k);
-            self.qdd.drain(..k);
         }
     }
 
     /// Heap memory of the series [bytes].
     pub fn heap_bytes(&self) -> usize {
+        let rates = match &self.rates {
+            Derivatives::Central { .. } => 0,
+            Derivatives::Stored { qd, qdd } => qd.capacity() + qdd.capacity(),
+        };
         self.time.capacity() * size_of::<f64>()
             + self.q.capacity() * size_of::<Q>()
-            + (self.qd.capacity() + self.qdd.capacity()) * size_of::<[f64; NV]>()
+            + rates * size_of::<[f64; NV]>()
     }
 
     /// Number of postures.
@@ -193,10 +237,17 @@ impl Reference {
     pub fn sample(&self, t: f64) -> RefSample {
         let n = self.time.len();
         let (t0, t1) = self.span();
-        let at = |i: usize, moving: bool| RefSample {
-            q: self.q[i],
-            qd: if moving { self.qd[i] } else { [0.0; NV] },
-            qdd: if moving { self.qdd[i] } else { [0.0; NV] },
+        let at = |i: usize, moving: bool| {
+            let (qd, qdd) = if moving {
+                self.rates_at(i)
+            } else {
+                ([0.0; NV], [0.0; NV])
+            };
+            RefSample {
+                q: self.q[i],
+                qd,
+                qdd,
+            }
         };
         if n == 1 || t <= t0 {
             return at(0, n > 1 && t == t0);
@@ -207,35 +258,45 @@ impl Reference {
         let k = self.time.partition_point(|&x| x <= t) - 1;
         let w = (t - self.time[k]) / (self.time[k + 1] - self.time[k]);
         let mut s = at(k, true);
+        let next = at(k + 1, true);
         for i in 0..NQ {
-            s.q[i] += w * (self.q[k + 1][i] - self.q[k][i]);
+            s.q[i] += w * (next.q[i] - s.q[i]);
         }
         for i in 0..NV {
-            s.qd[i] += w * (self.qd[k + 1][i] - self.qd[k][i]);
-            s.qdd[i] += w * (self.qdd[k + 1][i] - self.qdd[k][i]);
+            s.qd[i] += w * (next.qd[i] - s.qd[i]);
+            s.qdd[i] += w * (next.qdd[i] - s.qdd[i]);
         }
         s
     }
 
-    /// Central differences at posture `i` (one-sided at the ends, zero for a single posture).
-    fn differentiate(&mut self, i: usize) {
-        let n = self.time.len();
-        if n < 2 {
-            return;
-        }
-        let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
-        let slope = |k: usize, l: usize, j: usize| {
-            (self.q[l][j] - self.q[k][j]) / (self.time[l] - self.time[k])
-        };
-        for j in 0..NV {
-            self.qd[i][j] = slope(a, b, j);
-            self.qdd[i][j] = if a < i && i < b {
-                2.0 * (slope(i, b, j) - slope(a, i, j)) / (self.time[b] - self.time[a])
-            } else {
-                0.0
-            };
+    /// Velocities and accelerations at posture `i`.
+    fn rates_at(&self, i: usize) -> Rates {
+        match &self.rates {
+            Derivatives::Central { head: Some(h) } if i == 0 => *h,
+            Derivatives::Central { .. } => central(&self.time, &self.q, i),
+            Derivatives::Stored { qd, qdd } => (qd[i], qdd[i]),
         }
     }
+}
+
+/// Central differences at posture `i` (one-sided at the ends, zero for a single posture).
+fn central(time: &[f64], q: &[Q], i: usize) -> Rates {
+    let n = time.len();
+    let (mut qd, mut qdd) = ([0.0; NV], [0.0; NV]);
+    if n < 2 {
+        return (qd, qdd);
+    }
+    let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+    let slope = |k: usize, l: usize, j: usize| (q[l][j] - q[k][j]) / (time[l] - time[k]);
+    for j in 0..NV {
+        qd[j] = slope(a, b, j);
+        qdd[j] = if a < i && i < b {
+            2.0 * (slope(i, b, j) - slope(a, i, j)) / (time[b] - time[a])
+        } else {
+            0.0
+        };
+    }
+    (qd, qdd)
 }
 
 fn check(time: &[f64], q: &[Q]) -> Result<(), ReferenceError> {
@@ -298,6 +359,25 @@ mod tests {
         assert!((s.qd[2] - 3.0 * 0.055).abs() < 1e-9);
         assert!((s.qdd[2] - 3.0).abs() < 1e-9);
         assert_eq!(r.sample(5.0).qd, [0.0; NV]);
+    }
+
+    #[test]
+    fn differences_are_not_stored() {
+        let central = parabola(1000);
+        assert_eq!(central.heap_bytes(), 1000 * (8 + size_of::<Q>()));
+        let n = central.len();
+        let rates: Vec<_> = (0..n).map(|i| central.rates_at(i)).collect();
+        let stored = Reference::with_derivatives(
+            central.times().to_vec(),
+            central.postures().to_vec(),
+            rates.iter().map(|r| r.0).collect(),
+            rates.iter().map(|r| r.1).collect(),
+        )
+        .unwrap();
+        assert!(stored.heap_bytes() > 2 * central.heap_bytes());
+        for t in [0.0, 0.0137, 5.5, 9.99] {
+            assert_eq!(central.sample(t), stored.sample(t));
+        }
     }
 
     #[test]

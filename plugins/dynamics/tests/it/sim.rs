@@ -144,7 +144,7 @@ fn squat_is_tracked_with_the_assist() {
         .iter()
         .map(|s| s.assist.moment.norm())
         .fold(0.0, f64::max);
-    // Under 5 % of body weight, a fraction of a millimetre of pelvis error at 100 kN/m.
+    // Under 5 % of body weight, a fraction of a millimetre of pelvis error at 150 kN/m.
     assert!(
         force < 0.05 * 104.81 * 9.81 && moment < 5.0,
         "assist peak {force} N, {moment} N·m"
