@@ -1,6 +1,7 @@
-//! The NatNet client (unicast): [`connect`] says `NAT_CONNECT` to Motive's command port (or
-//! our emulator), learns the server and its NatNet version from `NAT_SERVERINFO` (3.0 and later
-//! are read), the frame rate from the `FrameRate` request, and the labels from the marker set
+//! The NatNet client: [`connect`] says `NAT_CONNECT` to Motive's command port (or our
+//! emulator), learns the server, its NatNet version and its data channel from `NAT_SERVERINFO`
+//! (3.0 and later are read: unicast, or the multicast group it sends to, which the client then
+//! joins on the interface that reaches the server: loopback for a local server, any otherwise), the frame rate from the `FrameRate` request, and the labels from the marker set
 //! of `NAT_REQUEST_MODELDEF`'s data descriptions (the one named in the settings, else the first
 //! that is not Motive's `all`), then streams that set's frames on a [`NetSource`] reader thread.
 //! Keep-alives go out every second; a silence longer than the stall timeout ends the session
@@ -12,7 +13,7 @@ use crate::FrameFlags;
 use crate::files::{Axis, Conversion, LabAxes, LengthUnit};
 use crate::net::stream::{Connected, NetSource, NetStats, Sample, Session, StreamConfig};
 use crate::net::{is_timeout, resolve};
-use std::net::{IpAddr, SocketAddr, UdpSocket};
+use std::net::{IpAddr, Ipv4Addr, SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -101,6 +102,8 @@ pub fn connect(addr: &str, cfg: &NatNetConfig) -> Result<NetSource, NatNetError>
 /// A streaming NatNet session.
 pub struct NatNetSession {
     socket: UdpSocket,
+    /// The multicast group's socket, when the server sends there.
+    data: Option<UdpSocket>,
     server: SocketAddr,
     buf: Vec<u8>,
     version: Version,
@@ -178,6 +181,25 @@ fn choose<'a>(
     }
 }
 
+/// A socket on `group`:`port`, joined on the interface that reaches `server`.
+fn join(
+    group: Ipv4Addr,
+    port: u16,
+    server: SocketAddr,
+    cfg: &NatNetConfig,
+) -> Result<UdpSocket, NatNetError> {
+    let interface = if server.ip().is_loopback() {
+        Ipv4Addr::LOCALHOST
+    } else {
+        Ipv4Addr::UNSPECIFIED
+    };
+    // Bound to the group: only its datagrams arrive on this socket.
+    let socket = UdpSocket::bind((group, port))?;
+    socket.join_multicast_v4(&group, &interface)?;
+    socket.set_read_timeout(Some(cfg.read_timeout))?;
+    Ok(socket)
+}
+
 fn open(server: SocketAddr, cfg: &NatNetConfig) -> Result<Connected<NatNetSession>, NatNetError> {
     let local: IpAddr = if server.ip().is_loopback() {
         [127, 0, 0, 1].into()
@@ -198,6 +220,10 @@ fn open(server: SocketAddr, cfg: &NatNetConfig) -> Result<Connected<NatNetSessio
         t,
     )?;
     let info: ServerInfo = packet::parse_server_info(p)?;
+    let data = match info.connection.multicast {
+        Some(group) => Some(join(group, info.connection.data_port, server, cfg)?),
+        None => None,
+    };
     let version = info.version();
     if version < Version::V3_0 {
         return Err(NatNetError::OldVersion { version });
@@ -238,15 +264,20 @@ fn open(server: SocketAddr, cfg: &NatNetConfig) -> Result<Connected<NatNetSessio
             found: sets.iter().map(|s| s.name.clone()).collect(),
         })?;
     let v = info.app_version;
+    let channel = match info.connection.multicast {
+        Some(g) => format!(", multicast {g}:{}", info.connection.data_port),
+        None => String::new(),
+    };
     Ok(Connected {
         labels: set.labels.clone().into(),
         rate_hz,
         server: format!(
-            "{} {}.{}.{} at {server}, NatNet {version}, marker set {:?}, {rate_hz} Hz",
+            "{} {}.{}.{} at {server}, NatNet {version}{channel}, marker set {:?}, {rate_hz} Hz",
             info.app, v[0], v[1], v[2], set.name
         ),
         session: NatNetSession {
             socket,
+            data,
             server,
             buf,
             version,
@@ -275,7 +306,8 @@ impl Session for NatNetSession {
                 after: self.cfg.stall_timeout,
             });
         }
-        let n = match self.socket.recv_from(&mut self.buf) {
+        let from_socket = self.data.as_ref().unwrap_or(&self.socket);
+        let n = match from_socket.recv_from(&mut self.buf) {
             Ok((n, from)) if from.ip() == self.server.ip() => n,
             Ok(_) => return Ok(None),
             Err(e) if is_timeout(&e) => return Ok(None),

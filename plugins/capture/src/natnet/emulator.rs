@@ -1,5 +1,7 @@
-//! A virtual Motive NatNet server (unicast UDP) streaming a [`FrameFeed`] in NatNet 3.x or 4.x
-//! framing (see [`packet`]).
+//! A virtual Motive NatNet server streaming a [`FrameFeed`] in NatNet 3.x or 4.x framing (see
+//! [`packet`]), unicast to each client or, as Motive does by default, to a multicast group
+//! ([`NatNetEmulatorConfig::multicast`]; sent from the command socket, so from the interface of
+//! the listen address: loopback in tests).
 //!
 //! It answers on one socket: `NAT_CONNECT` (the sender becomes a client and gets the server
 //! info), `NAT_KEEPALIVE` (a known client stays; clients silent for 10 s are forgotten),
@@ -7,11 +9,13 @@
 //! feed's labels), `NAT_REQUEST` `FrameRate` (an f32) and `Bitstream,M.m` (switches the stream
 //! version from 4.0 on, as Motive does in unicast; answered with an i32 0), other requests with
 //! `NAT_UNRECOGNIZED_REQUEST`, `NAT_REQUEST_FRAMEOFDATA` (the last frame) and `NAT_DISCONNECT`.
-//! Frames go to every client from the same socket, numbered from 1, timestamps from 0, in
+//! Frames go to every client (or once to the group) from the same socket, numbered from 1, timestamps from 0, in
 //! metres in a lab whose up axis is [`NatNetEmulatorConfig::up`]; the feed advances only while
 //! a client is connected. Faults: [`NetFaults`] (`disconnect` forgets every client).
 
-use super::packet::{self, FrameInfo, FrameSet, MarkerSetDesc, ServerInfo, Version, id};
+use super::packet::{
+    self, Connection, FrameInfo, FrameSet, MarkerSetDesc, ServerInfo, Version, id,
+};
 use crate::MarkerFrame;
 use crate::files::{Axis, Conversion, LabAxes, LengthUnit};
 use crate::ndi::emulator::FrameFeed;
@@ -20,7 +24,7 @@ use crate::net::faults::Fault;
 use crate::net::serve::{EmulatorStats, NetEmulator, Schedule, Shared};
 use crate::net::wire::Put;
 use std::io::ErrorKind;
-use std::net::{SocketAddr, UdpSocket};
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
 use std::time::{Duration, Instant};
 
 /// Name of the subject's marker set.
@@ -36,7 +40,13 @@ pub struct NatNetEmulatorConfig {
     pub version: Version,
     /// Up axis of the lab coordinates sent (Motive's default: +Y).
     pub up: Axis,
+    /// Send frames to this multicast group and port instead of to each client (Motive's
+    /// default group is [`MOTIVE_GROUP`], port 1511); the server info says so.
+    pub multicast: Option<SocketAddrV4>,
 }
+
+/// Motive's default multicast group.
+pub const MOTIVE_GROUP: Ipv4Addr = Ipv4Addr::new(239, 255, 42, 99);
 
 impl NatNetEmulatorConfig {
     pub fn new(feed: Box<dyn FrameFeed>) -> Self {
@@ -45,6 +55,7 @@ impl NatNetEmulatorConfig {
             faults: NetFaults::default(),
             version: Version::V4_1,
             up: Axis::Y,
+            multicast: None,
         }
     }
 }
@@ -64,6 +75,7 @@ struct Server {
     feed: Box<dyn FrameFeed>,
     faults: NetFaults,
     version: Version,
+    multicast: Option<SocketAddrV4>,
     conv: Conversion,
     sets: Vec<MarkerSetDesc>,
     schedule: Schedule,
@@ -90,6 +102,7 @@ impl Server {
             feed: cfg.feed,
             faults: cfg.faults,
             version: cfg.version,
+            multicast: cfg.multicast,
             conv: Conversion::new(LengthUnit::M, LabAxes::with_up(cfg.up)),
             schedule: Schedule::new(rate),
             clients: Vec::new(),
@@ -159,13 +172,17 @@ impl Server {
                         self.stats.connections += 1;
                     }
                 }
+                let port = self.socket.local_addr().map_or(0, |a| a.port());
                 let info = ServerInfo {
                     app: "bipmirror NatNet emulator".into(),
                     app_version: [3, 1, 0, 0],
                     natnet: [self.version.major, self.version.minor, 0, 0],
+                    connection: Connection {
+                        data_port: self.multicast.map_or(port, |g| g.port()),
+                        multicast: self.multicast.map(|g| *g.ip()),
+                    },
                 };
-                let port = self.socket.local_addr().map_or(0, |a| a.port());
-                packet::put_server_info(&mut self.out, &info, port);
+                packet::put_server_info(&mut self.out, &info);
             }
             id::KEEPALIVE => {
                 if let Some(i) = known {
@@ -255,8 +272,13 @@ impl Server {
                 }
                 _ => self.encode(&frame, fault == Fault::Malformed),
             }
-            for &(to, _) in &self.clients {
-                self.send(to, &self.out);
+            match self.multicast {
+                Some(group) => self.send(group.into(), &self.out),
+                None => {
+                    for &(to, _) in &self.clients {
+                        self.send(to, &self.out);
+                    }
+                }
             }
             self.current = Some(frame);
             if let Fault::Stall(d) = fault {

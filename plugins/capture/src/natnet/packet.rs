@@ -128,6 +128,17 @@ pub struct ServerInfo {
     pub app: String,
     pub app_version: [u8; 4],
     pub natnet: [u8; 4],
+    /// How frames are sent (NatNet 3's connection info; unicast when the message ends before).
+    pub connection: Connection,
+}
+
+/// The server's data channel.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Connection {
+    /// The port frames are sent from (unicast) or to (multicast); 0: not said.
+    pub data_port: u16,
+    /// The multicast group frames are sent to; `None`: unicast to each client.
+    pub multicast: Option<std::net::Ipv4Addr>,
 }
 
 impl ServerInfo {
@@ -143,15 +154,25 @@ pub fn parse_server_info(p: &[u8]) -> Result<ServerInfo, PacketError> {
     let mut c = Cursor::new(p);
     let app = c.fixed_str(256).ok_or(cut("the server info"))?;
     let v = c.take(8).ok_or(cut("the server info"))?;
+    // Clock frequency (u64), data port (u16), multicast (u8), group (4 bytes).
+    let connection = match c.take(8).and_then(|_| c.take(7)) {
+        Some(k) => Connection {
+            data_port: u16::from_le_bytes([k[0], k[1]]),
+            multicast: (k[2] != 0).then(|| std::net::Ipv4Addr::new(k[3], k[4], k[5], k[6])),
+        },
+        None => Connection::default(),
+    };
     Ok(ServerInfo {
         app: String::from_utf8_lossy(app).into_owned(),
         app_version: [v[0], v[1], v[2], v[3]],
         natnet: [v[4], v[5], v[6], v[7]],
+        connection,
     })
 }
 
-/// `NAT_SERVERINFO` with the unicast server fields (clock, data port, not multicast).
-pub fn put_server_info(out: &mut Vec<u8>, info: &ServerInfo, data_port: u16) {
+/// `NAT_SERVERINFO` with its connection info (a 1 GHz clock, the data port, unicast or the
+/// multicast group).
+pub fn put_server_info(out: &mut Vec<u8>, info: &ServerInfo) {
     put_message(out, id::SERVER_INFO, |b| {
         let mut name = [0u8; 256];
         let n = info.app.len().min(255);
@@ -160,9 +181,9 @@ pub fn put_server_info(out: &mut Vec<u8>, info: &ServerInfo, data_port: u16) {
         b.extend_from_slice(&info.app_version);
         b.extend_from_slice(&info.natnet);
         b.put_u64(1_000_000_000);
-        b.put_u16(data_port);
-        b.push(0);
-        b.extend_from_slice(&[0; 4]);
+        b.put_u16(info.connection.data_port);
+        b.push(u8::from(info.connection.multicast.is_some()));
+        b.extend_from_slice(&info.connection.multicast.map_or([0; 4], |g| g.octets()));
     });
 }
 
@@ -564,16 +585,26 @@ mod tests {
 
     #[test]
     fn server_info_and_versions() {
-        let info = ServerInfo {
+        let mut info = ServerInfo {
             app: "Motive".into(),
             app_version: [3, 1, 0, 0],
             natnet: [4, 1, 0, 0],
+            connection: Connection {
+                data_port: 1511,
+                multicast: None,
+            },
         };
-        let mut b = Vec::new();
-        put_server_info(&mut b, &info, 1511);
-        let (i, p) = split(&b).unwrap();
-        assert_eq!(i, id::SERVER_INFO);
-        assert_eq!(parse_server_info(p), Ok(info.clone()));
+        for multicast in [None, Some(std::net::Ipv4Addr::new(239, 255, 42, 99))] {
+            info.connection.multicast = multicast;
+            let mut b = Vec::new();
+            put_server_info(&mut b, &info);
+            let (i, p) = split(&b).unwrap();
+            assert_eq!(i, id::SERVER_INFO);
+            assert_eq!(parse_server_info(p), Ok(info.clone()));
+            // A server info that ends before its connection info: unicast.
+            let short = parse_server_info(&p[..264]).unwrap();
+            assert_eq!(short.connection, Connection::default());
+        }
         assert_eq!(info.version(), Version::V4_1);
         assert!(Version::V3_0 < Version::V4_0 && Version::V4_0 < Version::V4_1);
         assert_eq!("4.1".parse::<Version>(), Ok(Version::V4_1));

@@ -1,4 +1,5 @@
-//! The NatNet client against the NatNet emulator over UDP loopback (NatNet 3.1, 4.0, 4.1), and
+//! The NatNet client against the NatNet emulator over UDP loopback (NatNet 3.1, 4.0, 4.1; unicast
+//! and multicast), and
 //! the PyPI `natnet` client against the emulator.
 
 use super::net_common::{N, RATE, assert_marker, assert_pattern, pattern, python_client, take};
@@ -52,6 +53,28 @@ fn client_reads_the_emulator_in_natnet_3_and_4() {
         );
         assert_eq!(s.malformed, 0);
     }
+}
+
+#[test]
+fn client_joins_the_multicast_group_the_server_sends_to() {
+    // A free port for the group's traffic (taken from the system, then given back).
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .expect("a free port")
+        .port();
+    let group = std::net::SocketAddrV4::new(emulator::MOTIVE_GROUP, port);
+    let emu = start(|c| c.multicast = Some(group));
+    let src = connect(&emu.addr().to_string(), &client_cfg()).expect("connect");
+    let frames = take(&src, 80, Duration::from_secs(10));
+    assert_eq!(frames.len(), 80, "frames through the group");
+    assert_pattern(&frames);
+    let s = src.stop();
+    assert!(
+        s.server.contains(&format!("multicast {group}")),
+        "{}",
+        s.server
+    );
+    assert_eq!(s.malformed, 0);
 }
 
 #[test]
