@@ -9,8 +9,8 @@
 //! Each foot's ground force is kept twice, simulated and estimated from the kinematics: its
 //! vertical part in `f32` ([`TrackSample::grf_simulated`], [`TrackSample::grf_kinematic`]), the
 //! rest in a 6-byte [`FootPressure`] (the horizontal part as a fraction of the vertical one, the
-//! centre of pressure in millimetres from the pelvis); [`TrackSample::ground_force`] gives both
-//! back as an arrow in world axes.
+//! centre of pressure in millimetres from the pelvis's q16, q18); [`TrackSample::ground_force`]
+//! gives both back as an arrow in world axes.
 
 use crate::contact::FrameDynamics;
 use crate::rnea::NV;
@@ -43,8 +43,8 @@ pub struct GroundArrow {
 /// A foot's ground force beside its vertical part, in 6 bytes: the horizontal part (world X, Z)
 /// over the vertical one in steps of 1/100 (saturating at ±1.27, beyond any friction
 /// coefficient used; the error is at most 0.5 % of the vertical force), and the centre of
-/// pressure (world X, Z) relative to the simulated pelvis origin in millimetres (saturating at
-/// ±32.767 m).
+/// pressure (world X, Z) relative to the simulated pelvis position (q16, q18) in millimetres
+/// (saturating at ±32.767 m).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FootPressure {
     ratio: [i8; 2],
@@ -109,7 +109,7 @@ pub struct TrackSample {
     pub pressure_simulated: [FootPressure; 2],
     /// The same estimated from the kinematics.
     pub pressure_kinematic: [FootPressure; 2],
-    /// Height of the ground plane relative to the simulated pelvis origin [mm].
+    /// Height of the ground plane relative to the simulated pelvis height q17 [mm].
     pub ground_mm: i16,
     /// Magnitude of the kinematics' residual force at the pelvis [N].
     pub residual_n: f32,
