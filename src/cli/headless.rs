@@ -6,7 +6,9 @@
 
 use super::CliResult;
 use super::gui::{DynamicsArgs, SourceArgs};
+use super::serial::LOOK_EVERY;
 use crate::pipeline::simulation::{LiveSimulation, SimulationReport};
+use crate::pipeline::source::LinkWatch;
 use crate::pipeline::{LivePipeline, summary};
 use bip_timeline::store::FrameStore;
 use std::time::{Duration, Instant};
@@ -93,7 +95,18 @@ pub fn run(a: RunArgs) -> CliResult {
         bar.set_message(pipeline.source.name.clone());
         bar
     });
+    let (mut link, mut looked) = (LinkWatch::default(), Instant::now());
     while Instant::now() < end {
+        if looked.elapsed() >= LOOK_EVERY {
+            looked = Instant::now();
+            let source = &pipeline.source;
+            if let Some(line) = link.changed(&source.name, &source.counters) {
+                match &progress {
+                    Some(bar) => bar.suspend(|| eprintln!("{line}")),
+                    None => eprintln!("{line}"),
+                }
+            }
+        }
         while let Ok((frame, posture)) = pipeline.solved.try_recv() {
             let s =
                 store.get_or_insert_with(|| FrameStore::new(frame.labels.len(), posture.q.len()));

@@ -5,7 +5,7 @@
 use super::CliResult;
 use super::gui::InputArgs;
 use crate::pipeline::lab::{LabError, LabTransform};
-use crate::pipeline::source::{Source, SourceCounters};
+use crate::pipeline::source::{LinkWatch, Source, SourceCounters};
 use bip_capture::ndi::Emulator;
 use bip_capture::ndi::emulator::{
     Delivery, EmulatorConfig, Faults, FrameFeed, IterFeed, MarkerMode, PaddedFeed, VecFeed,
@@ -237,6 +237,9 @@ pub fn emulate(a: EmulateArgs) -> CliResult {
     Ok(())
 }
 
+/// How often `record` looks at the source's link (to say when it is lost or back).
+pub const LOOK_EVERY: Duration = Duration::from_millis(100);
+
 pub fn record(a: RecordArgs) -> CliResult {
     if bip_capture::files::Format::from_path(&a.output) != Some(bip_capture::files::Format::C3d) {
         return Err(format!(
@@ -271,10 +274,17 @@ pub fn record(a: RecordArgs) -> CliResult {
     let start = Instant::now();
     let bar = indicatif::ProgressBar::new_spinner();
     let mut failure = None;
+    let (mut link, mut looked) = (LinkWatch::default(), Instant::now());
     while !stop.load(Ordering::SeqCst)
         && a.seconds.is_none_or(|s| start.elapsed().as_secs_f64() < s)
     {
-        let Ok(arrival) = source.rx.recv_timeout(Duration::from_millis(100)) else {
+        if looked.elapsed() >= LOOK_EVERY {
+            looked = Instant::now();
+            if let Some(line) = link.changed(&name, &counters) {
+                bar.suspend(|| eprintln!("{line}"));
+            }
+        }
+        let Ok(arrival) = source.rx.recv_timeout(LOOK_EVERY) else {
             continue;
         };
         if let Err(e) = rec.push(&arrival.frame) {

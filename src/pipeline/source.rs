@@ -159,6 +159,55 @@ impl SourceCounters {
     }
 }
 
+/// What a source's link was when last looked at, to say in one line each time it changes: lost
+/// (and why), back.
+pub struct LinkWatch {
+    connected: bool,
+    reconnects: u64,
+    error: Option<String>,
+}
+
+impl Default for LinkWatch {
+    /// A source just opened: connected.
+    fn default() -> Self {
+        LinkWatch {
+            connected: true,
+            reconnects: 0,
+            error: None,
+        }
+    }
+}
+
+impl LinkWatch {
+    /// The line to show if the link of source `name` changed since the last call.
+    pub fn changed(&mut self, name: &str, c: &SourceCounters) -> Option<String> {
+        let connected = c.connected.load(Ordering::Relaxed);
+        let reconnects = c.reconnects.load(Ordering::Relaxed);
+        let error = c.last_error();
+        let why = error
+            .as_deref()
+            .map_or(String::new(), |e| format!(" ({e})"));
+        let line = if reconnects > self.reconnects && connected {
+            let lost = if self.connected {
+                format!(" lost{why} and")
+            } else {
+                String::new()
+            };
+            Some(format!(
+                "{name}: link{lost} back (reconnection {reconnects})"
+            ))
+        } else if self.connected && !connected {
+            Some(format!("{name}: link lost{why}; reconnecting"))
+        } else if !connected && error != self.error {
+            Some(format!("{name}: still reconnecting{why}"))
+        } else {
+            None
+        };
+        (self.connected, self.reconnects, self.error) = (connected, reconnects, error);
+        line
+    }
+}
+
 /// A running source.
 pub struct Source {
     pub name: String,

@@ -203,6 +203,41 @@ fn the_simulation_beside_a_network_source_starts_again_where_a_looped_walk_jumps
     }
 }
 
+/// A QTM server that drops the link every second and sends malformed packets: `record` says in
+/// one line each time the link is lost (and why) and back, reconnects, and every frame lost on
+/// the way is reported and stands as a gap frame in the C3D.
+#[test]
+fn record_says_when_the_link_is_lost_and_back_and_accounts_for_every_frame() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("faults.c3d");
+    let emu = Emulator::start("--qtm", &["--faults", "malformed=100,disconnect=600"]);
+    let run = bipmirror(&[
+        "record",
+        "--qtm",
+        &emu.addr,
+        "--seconds",
+        "4",
+        "-o",
+        path_str(&out),
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    let j: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON figures");
+    let reconnects = j["source"]["reconnects"].as_u64().expect("reconnects");
+    assert!(reconnects >= 1, "{j}");
+    assert!(j["source"]["corrupt"].as_u64() > Some(0), "{j}");
+    assert_eq!(
+        j["recording"]["gap_frames"].as_u64(),
+        j["source"]["lost"].as_u64(),
+        "{j}"
+    );
+    let lines = |what: &str| stderr.lines().filter(|l| l.contains(what)).count();
+    assert!(lines(": link lost") >= 1, "{stderr}");
+    assert!(lines("back (reconnection ") >= 1, "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
 #[test]
 fn floor_measures_a_tilted_trackers_lab_and_every_source_takes_it() {
     let dir = tempfile::tempdir().expect("temp dir");
