@@ -235,6 +235,24 @@ const RIGID_MATCH_M: f64 = 0.002;
 /// ... anywhere this many tracking gates from where it was reckoned to be.
 const RIGID_REACH: f64 = 8.0;
 
+/// Inserts `item` into the short list `best`, kept sorted by cost (the last falls off).
+fn insert_by_cost<T: Copy>(best: &mut [Option<(T, f64)>], item: (T, f64)) {
+    let mut item = Some(item);
+    for slot in best {
+        match (*slot, item) {
+            (None, _) => {
+                *slot = item;
+                break;
+            }
+            (Some(s), Some(it)) if it.1 < s.1 => {
+                *slot = item;
+                item = Some(s);
+            }
+            _ => {}
+        }
+    }
+}
+
 /// The running mean and variance of the distance between two labels.
 #[derive(Clone, Copy, Default)]
 struct PairDistance {
@@ -347,21 +365,7 @@ impl Tracks {
                 continue;
             };
             let cost = (q - at).norm_squared() + (ANCHOR_HORIZON * (d - v)).norm_squared();
-            // Insertion into the short list sorted by cost.
-            let mut item = Some((j, cost));
-            for slot in &mut best {
-                match (*slot, item) {
-                    (None, _) => {
-                        *slot = item;
-                        break;
-                    }
-                    (Some(s), Some(it)) if it.1 < s.1 => {
-                        *slot = item;
-                        item = Some(s);
-                    }
-                    _ => {}
-                }
-            }
+            insert_by_cost(&mut best, (j, cost));
         }
         let floor = best[0].map_or(0.0, |b| b.1.max(1e-8));
         self.anchors[i] = best.map(|b| {
@@ -424,21 +428,7 @@ impl Tracks {
             let Some((d, _)) = self.pair(i, j).rigid() else {
                 continue;
             };
-            // Insertion into the short list sorted by distance.
-            let mut item = Some((*at, d));
-            for slot in &mut partners {
-                match (*slot, item) {
-                    (None, _) => {
-                        *slot = item;
-                        break;
-                    }
-                    (Some(s), Some(it)) if it.1 < s.1 => {
-                        *slot = item;
-                        item = Some(s);
-                    }
-                    _ => {}
-                }
-            }
+            insert_by_cost(&mut partners, (*at, d));
         }
         if partners[0].is_none() {
             return guess;
