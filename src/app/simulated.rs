@@ -5,6 +5,7 @@
 
 use super::session::AppMode;
 use super::session::{Displayed, SessionSystems};
+use crate::pipeline::simulation::Continuity;
 pub use crate::pipeline::simulation::{DynamicsSettings, GainsPreset, SIDE_OFFSET_M};
 use bevy::prelude::*;
 use bip_dynamics::plugin::{
@@ -90,6 +91,11 @@ pub struct Fed {
     pending: Vec<(f64, Q)>,
     /// The simulation was told the postures are complete.
     finished: bool,
+    /// Where a live stream breaks (a jump or a gap).
+    continuity: Continuity,
+    /// A break was found: the simulation starts over on the next frame, once the postures
+    /// before it have reached the thread.
+    start_over: bool,
     /// Why the postures are not fed as they should be (shown in the HUD).
     pub note: Option<String>,
 }
@@ -145,7 +151,7 @@ fn feed_postures(
         return;
     }
     if live {
-        feed_live(store, &mut fed, &mut out);
+        feed_live(store, &sim, &mut fed, &mut out);
     } else {
         feed_recording(store, &mut fed, &mut out);
         if fed.pending.is_empty() && fed.postures == store.len() && !fed.finished {
@@ -156,7 +162,19 @@ fn feed_postures(
     }
 }
 
-fn feed_live(store: &FrameStore, fed: &mut Fed, out: &mut MessageWriter<ReferencePosture>) {
+/// The live timeline's new postures; at a break of the stream (a looped source, a long gap:
+/// [`Continuity`]) the simulation starts over from the posture after it, as `run --headless`
+/// does, instead of tracking a jump.
+fn feed_live(
+    store: &FrameStore,
+    sim: &Simulator,
+    fed: &mut Fed,
+    out: &mut MessageWriter<ReferencePosture>,
+) {
+    if std::mem::take(&mut fed.start_over) {
+        sim.worker.clear();
+        fed.gate = PostureGate::default();
+    }
     let end = store.solved().min(fed.postures + FEED_PER_FRAME);
     let mut q = [0.0; NQ];
     for k in fed.postures..end {
@@ -165,6 +183,14 @@ fn feed_live(store: &FrameStore, fed: &mut Fed, out: &mut MessageWriter<Referenc
         };
         if fed.gate.admit(time) {
             p.q_into(&mut q);
+            if fed.continuity.breaks(time, &q) {
+                fed.note = Some(format!(
+                    "the stream broke at {time:.2} s (a jump or a gap): simulated again from there"
+                ));
+                fed.start_over = true;
+                fed.postures = k;
+                return;
+            }
             out.write(ReferencePosture { time, q });
             fed.gate.kept(time);
         }

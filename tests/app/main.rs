@@ -815,6 +815,50 @@ fn a_simulated_fall_is_marked_on_the_ghost_for_a_second() {
 }
 
 #[test]
+fn a_live_stream_that_breaks_is_simulated_again_after_the_break() {
+    use bip_dynamics::plugin::Simulator;
+    use bipmirror::app::simulated::Fed;
+    let mut h = harness_with(DynamicsSettings::default());
+    for _ in 0..20 {
+        h.arrive(30);
+    }
+    // The source comes back after a second without frames (the subject has walked on).
+    h.next += 600;
+    for _ in 0..20 {
+        h.arrive(30);
+    }
+    let head = h.app.world().resource::<Displayed>().time;
+    update_until(&mut h, "the simulation to reach the live head", |w| {
+        w.resource::<Simulator>()
+            .worker
+            .status()
+            .simulated_until
+            .is_some_and(|t| t >= head - 0.02)
+    });
+    let note = h
+        .app
+        .world()
+        .resource::<Fed>()
+        .note
+        .clone()
+        .unwrap_or_default();
+    assert!(note.contains("broke"), "the HUD says why: {note:?}");
+    let sim = h.app.world().resource::<Simulator>();
+    let track = sim.worker.track();
+    let (start, _) = track.span().expect("simulated");
+    assert!(
+        start > 1.5,
+        "simulated again from after the gap, not across it: from {start} s"
+    );
+    assert!(
+        (0..track.len())
+            .filter_map(|i| track.get(i))
+            .all(|s| s.event.is_none()),
+        "no fall"
+    );
+}
+
+#[test]
 fn restart_here_and_new_settings_do_what_they_say() {
     use bip_dynamics::plugin::Simulator;
     use bipmirror::app::simulated::RestartHere;
