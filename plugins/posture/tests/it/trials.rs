@@ -170,7 +170,9 @@ fn walking2_joint_centres_tracks_without_divergence() {
             // the prior jumps when its markers appear): no knee step above 4 degrees but two,
             // under 10: where the lab's virtual joint centres appear (frame 423, right, 4.6°:
             // 15 markers more, the knee goes from the cluster-based to the centre-based angle)
-            // and frame 616 (left, 8.6°, not yet diagnosed).
+            // and frame 616 (left, 8.5°: the recording's left thigh and shank markers drift
+            // apart by up to 16 mm on frames 613–615 and come back on 616; the fit follows the
+            // data, docs/validation.md).
             let c0 = clinical_angles(&postures[k - 1].q);
             let c1 = clinical_angles(&p.q);
             for name in ["knee_flexion_r", "knee_flexion_l"] {
