@@ -44,6 +44,11 @@ pub struct EmulateArgs {
     /// Emulate OptiTrack Motive's NatNet server (UDP unicast) instead of an NDI tracker.
     #[arg(long, conflicts_with = "port")]
     natnet: bool,
+    /// With --natnet: send frames to this multicast group, `GROUP:PORT` (Motive's default
+    /// `239.255.42.99:1511`), over the interface of the --listen address, instead of to each
+    /// client.
+    #[arg(long, requires = "natnet", value_name = "GROUP:PORT")]
+    multicast: Option<std::net::SocketAddrV4>,
     /// Address to listen on with --qtm or --natnet (default 127.0.0.1:22223, 127.0.0.1:1510).
     #[arg(long)]
     listen: Option<String>,
@@ -190,6 +195,7 @@ fn emulate_network(a: &EmulateArgs) -> CliResult {
         let mut cfg = bip_capture::natnet::NatNetEmulatorConfig::new(feed(a)?);
         cfg.faults = faults;
         cfg.version = a.natnet_version.parse()?;
+        cfg.multicast = a.multicast;
         let listen = a.listen.as_deref().unwrap_or("127.0.0.1:1510");
         bip_capture::natnet::emulator::spawn(listen, cfg)
             .map_err(|e| format!("cannot listen on {listen}: {e}"))?

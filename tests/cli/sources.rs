@@ -97,9 +97,19 @@ fn is_the_walk(rec: &Recording, tol: f64) -> u64 {
 #[test]
 fn record_from_qtm_and_natnet_keeps_every_frame_in_a_c3d_ezc3d_opens() {
     let dir = tempfile::tempdir().expect("temp dir");
-    for kind in ["--qtm", "--natnet"] {
-        let emu = Emulator::start(kind, &[]);
-        let out = dir.path().join(format!("{}.c3d", &kind[2..]));
+    // NatNet both ways: unicast, and to a multicast group (on a free port) the client joins.
+    let group = std::net::UdpSocket::bind("127.0.0.1:0")
+        .and_then(|s| s.local_addr())
+        .map(|a| format!("239.255.42.99:{}", a.port()))
+        .expect("a free port");
+    let cases: [(&str, &[&str]); 3] = [
+        ("--qtm", &[]),
+        ("--natnet", &[]),
+        ("--natnet", &["--multicast", &group]),
+    ];
+    for (case, (kind, extra)) in cases.into_iter().enumerate() {
+        let emu = Emulator::start(kind, extra);
+        let out = dir.path().join(format!("{case}{}.c3d", &kind[2..]));
         let run = bipmirror(&[
             "record",
             kind,
@@ -116,6 +126,12 @@ fn record_from_qtm_and_natnet_keeps_every_frame_in_a_c3d_ezc3d_opens() {
         // TCP loses nothing; UDP datagrams may be lost on a loaded machine, but then every
         // one is reported and stands as an empty frame in the C3D: the recorder lost nothing.
         let lost = j["source"]["lost"].as_u64().expect("lost");
+        let name = j["source"]["name"].as_str().unwrap_or_default();
+        assert_eq!(
+            name.contains(&format!("multicast {group}")),
+            !extra.is_empty(),
+            "{kind} {extra:?}: {name}"
+        );
         if kind == "--qtm" {
             assert_eq!(lost, 0, "{kind}: {j}");
         }
