@@ -652,6 +652,17 @@ fn update_until(h: &mut Harness, what: &str, done: impl Fn(&World) -> bool) {
     }
 }
 
+/// Updates until the simulation has reached `time` [s].
+fn until_simulated_to(h: &mut Harness, what: &str, time: f64) {
+    update_until(h, what, |w| {
+        w.resource::<bip_dynamics::plugin::Simulator>()
+            .worker
+            .status()
+            .simulated_until
+            .is_some_and(|t| t >= time)
+    });
+}
+
 fn simulated_at_playhead(w: &World) -> Option<bip_dynamics::track::TrackSample> {
     w.resource::<bip_dynamics::plugin::SimulatedState>().0
 }
@@ -670,13 +681,7 @@ fn the_simulated_robot_follows_the_live_stream_and_scrubs_with_it() {
         "a live stream is filtered causally"
     );
     let head = h.app.world().resource::<Displayed>().time;
-    update_until(&mut h, "the simulation to reach the live head", |w| {
-        w.resource::<Simulator>()
-            .worker
-            .status()
-            .simulated_until
-            .is_some_and(|t| t >= head - 0.02)
-    });
+    until_simulated_to(&mut h, "the simulation to reach the live head", head - 0.02);
     h.app.update();
     let ghost = h.app.world().resource::<GhostRobot>().0;
     let live = simulated_at_playhead(h.app.world()).expect("a simulated state at the head");
@@ -722,17 +727,10 @@ fn the_simulated_robot_follows_the_live_stream_and_scrubs_with_it() {
 
 /// Opens `rows` as a posture file named `name` and updates until it is simulated to its end.
 fn simulate_postures(h: &mut Harness, name: &str, rows: Vec<(f64, bip_model::Q)>) {
-    use bip_dynamics::plugin::Simulator;
     let end = rows.last().expect("rows").0;
     let series = bip_dynamics::series::PostureSeries::from_rows(rows).expect("series");
     enter_postures(h.app.world_mut(), name.into(), &series);
-    update_until(h, "the recording to be simulated to its end", |w| {
-        w.resource::<Simulator>()
-            .worker
-            .status()
-            .simulated_until
-            .is_some_and(|t| t >= end - 0.01)
-    });
+    until_simulated_to(h, "the recording to be simulated to its end", end - 0.01);
 }
 
 #[test]
@@ -828,13 +826,7 @@ fn a_live_stream_that_breaks_is_simulated_again_after_the_break() {
         h.arrive(30);
     }
     let head = h.app.world().resource::<Displayed>().time;
-    update_until(&mut h, "the simulation to reach the live head", |w| {
-        w.resource::<Simulator>()
-            .worker
-            .status()
-            .simulated_until
-            .is_some_and(|t| t >= head - 0.02)
-    });
+    until_simulated_to(&mut h, "the simulation to reach the live head", head - 0.02);
     let note = h
         .app
         .world()
