@@ -86,6 +86,8 @@ struct Run {
     step_us: Vec<f64>,
     steps: u64,
     fell_at: Option<f64>,
+    /// Times the robot was placed on the kinematics again after a gap.
+    restarts: usize,
 }
 
 pub fn run(a: SimulateArgs) -> CliResult {
@@ -104,6 +106,9 @@ pub fn run(a: SimulateArgs) -> CliResult {
         );
         ground.to_belt_frame(&mut motion);
     }
+    // After a gap the series says nothing of (a subject out of the volume), the simulated robot
+    // is placed on the kinematics again instead of tracking the jump.
+    let restarts = motion.segment_starts.get(1..).unwrap_or_default().to_vec();
     let reference = Reference::with_derivatives(motion.time, motion.q, motion.qd, motion.qdd)
         .map_err(|e| format!("{input}: {e}"))?;
     let config = SimConfig {
@@ -122,7 +127,7 @@ pub fn run(a: SimulateArgs) -> CliResult {
         ..SimConfig::default()
     };
     let sim = Simulation::new(model, reference, config)?;
-    let run = simulate(sim, !a.json)?;
+    let run = simulate(sim, &restarts, !a.json)?;
     if let Some(path) = &a.output {
         std::fs::write(path, csv_text(&run.rows))
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
@@ -160,8 +165,13 @@ fn assist_gains(a: &SimulateArgs) -> Result<AssistGains, String> {
     })
 }
 
-/// A posture CSV (its header names `q1` … `q25`) or a recording to solve first.
-fn simulate(mut sim: Simulation, progress: bool) -> Result<Run, Box<dyn std::error::Error>> {
+/// Steps `sim` through its reference, placing it on the kinematics again at each time of
+/// `restarts` (increasing).
+fn simulate(
+    mut sim: Simulation,
+    restarts: &[f64],
+    progress: bool,
+) -> Result<Run, Box<dyn std::error::Error>> {
     let times = sim.reference().times().to_vec();
     let dt = sim.config().dt;
     let total_steps = ((times[times.len() - 1] - times[0]) / dt).round() as usize;
@@ -180,7 +190,13 @@ fn simulate(mut sim: Simulation, progress: bool) -> Result<Run, Box<dyn std::err
     let mut reference = Vec::with_capacity(times.len());
     let mut metrics = RunMetrics::new();
     let mut step_us = Vec::with_capacity(total_steps + 1);
+    let mut restarts = restarts.iter().peekable();
+    let mut placed = 0;
     for (k, &t) in times.iter().enumerate() {
+        if restarts.next_if(|&&r| r <= t + 0.5 * dt).is_some() {
+            sim.restart_at(t);
+            placed += 1;
+        }
         while sim.time() + 0.5 * dt <= t {
             let start = Instant::now();
             sim.step();
@@ -208,6 +224,7 @@ fn simulate(mut sim: Simulation, progress: bool) -> Result<Run, Box<dyn std::err
         step_us,
         steps: sim.steps(),
         fell_at,
+        restarts: placed,
     })
 }
 
@@ -311,6 +328,7 @@ fn figures(run: &Run, config: &SimConfig) -> serde_json::Value {
         "step_us": { "median": percentile(&sorted, 0.5), "p99": percentile(&sorted, 0.99) },
         "assist": match config.assist { Assist::Residual => "residual", Assist::None => "none" },
         "fell_at_s": run.fell_at,
+        "restarts_after_gaps": run.restarts,
         "tracking": {
             "joint_rms_deg": s.joint_rms_deg,
             "joint_max_deg": s.joint_max_deg,

@@ -137,6 +137,38 @@ fn simulate_runs_a_good_file() {
     assert_eq!(rows.lines().count(), 31);
 }
 
+/// A subject standing, out of the volume for a second, then back 2.5 m further on (as a
+/// recording whose subject leaves and re-enters): `simulate` places the robot there again
+/// instead of dragging it across.
+#[test]
+fn simulate_starts_again_after_a_gap_in_the_postures() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("gap.csv");
+    let mut text = postures(200);
+    for row in 1..=200 {
+        let k = row - 1;
+        let (t, x) = if k < 100 {
+            (k as f64 * 0.01, 0.0)
+        } else {
+            (2.0 + (k - 100) as f64 * 0.01, 2.5)
+        };
+        text = with_field(&text, row, 0, &t.to_string());
+        text = with_field(&text, row, 16, &x.to_string());
+    }
+    std::fs::write(&path, text).expect("write the input");
+    let out = bipmirror(&["simulate", path.to_str().expect("UTF-8"), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON figures");
+    assert_eq!(j["restarts_after_gaps"], 1, "{j}");
+    assert!(j["fell_at_s"].is_null(), "{j}");
+    let pelvis = j["tracking"]["pelvis_max_m"].as_f64().expect("pelvis max");
+    assert!(pelvis < 0.05, "the robot was dragged {pelvis} m: {j}");
+}
+
 /// Column `name` of an OpenSim `.mot` file.
 fn mot_column(text: &str, name: &str) -> Vec<f64> {
     bip_capture::files::sto::read(text.as_bytes())

@@ -77,6 +77,9 @@ pub struct Motion {
     pub held_rows: usize,
     /// Independent segments (1 unless a gap exceeded [`MAX_BRIDGE_S`]).
     pub segments: usize,
+    /// Time of each segment's first sample: where a simulation tracking the motion must start
+    /// again, since nothing is known of the motion in the gap before it.
+    pub segment_starts: Vec<f64>,
 }
 
 impl PostureSeries {
@@ -226,6 +229,7 @@ impl PostureSeries {
             dt,
             held_rows: n - samples.len(),
             segments: 0,
+            segment_starts: Vec::new(),
         };
         // Segments of samples; each owns the rows up to the next segment's first sample.
         let mut start = 0;
@@ -250,6 +254,7 @@ impl PostureSeries {
                 &mut m,
             );
             m.segments += 1;
+            m.segment_starts.push(self.time[seg[0]]);
             start = end;
         }
         for q in &mut m.q {
@@ -488,6 +493,7 @@ mod tests {
             .motion(6.0)
             .unwrap();
         assert_eq!(m.segments, 2);
+        assert_eq!(m.segment_starts, vec![rows[0].0, rows[20].0]);
         assert!(m.qd.iter().flatten().all(|v| v.is_finite()));
         assert!((m.qd[30][15] - 1.2).abs() < 0.1, "{}", m.qd[30][15]);
     }
