@@ -869,7 +869,10 @@ fn restart_here_and_new_settings_do_what_they_say() {
         w.resource::<Simulator>().worker.status().restarts == 1
             && simulated_at_playhead(w).is_some_and(|s| (s.time - t).abs() < 1e-6)
     });
+    // The state shown was read before the thread took the restart: read it again.
+    h.app.update();
     let placed = simulated_at_playhead(h.app.world()).unwrap();
+    assert!((placed.time - t).abs() < 1e-6, "{} vs {t}", placed.time);
     assert_eq!(
         placed.joint_rms, 0.0,
         "placed on the kinematics at the playhead"
