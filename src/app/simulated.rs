@@ -87,8 +87,9 @@ pub struct Fed {
     /// Postures of the timeline looked at.
     postures: usize,
     gate: PostureGate,
-    /// A recording's postures, filtered, still to be fed (oldest last).
-    pending: Vec<(f64, Q)>,
+    /// A recording's postures, filtered, still to be fed (oldest last), each with whether it
+    /// follows a gap.
+    pending: Vec<(f64, Q, bool)>,
     /// The simulation was told the postures are complete.
     finished: bool,
     /// Where a live stream breaks (a jump or a gap).
@@ -191,7 +192,11 @@ fn feed_live(
                 fed.postures = k;
                 return;
             }
-            out.write(ReferencePosture { time, q });
+            out.write(ReferencePosture {
+                time,
+                q,
+                start_over: false,
+            });
             fed.gate.kept(time);
         }
     }
@@ -208,15 +213,22 @@ fn feed_recording(store: &FrameStore, fed: &mut Fed, out: &mut MessageWriter<Ref
             Vec::new()
         });
         if fed.pending.is_empty() {
-            fed.pending = raw_postures(store);
+            fed.pending = raw_postures(store)
+                .into_iter()
+                .map(|(t, q)| (t, q, false))
+                .collect();
         }
         fed.pending.reverse();
     }
     for _ in 0..FEED_PER_FRAME {
-        let Some((time, q)) = fed.pending.pop() else {
+        let Some((time, q, start_over)) = fed.pending.pop() else {
             break;
         };
-        out.write(ReferencePosture { time, q });
+        out.write(ReferencePosture {
+            time,
+            q,
+            start_over,
+        });
     }
 }
 
@@ -239,10 +251,18 @@ fn raw_postures(store: &FrameStore) -> Vec<(f64, Q)> {
     out
 }
 
-/// [`raw_postures`] low-passed zero-phase.
-fn filtered_postures(store: &FrameStore) -> Result<Vec<(f64, Q)>, SeriesError> {
+/// [`raw_postures`] low-passed zero-phase, each marked when it starts a segment after a gap
+/// ([`bip_dynamics::series::Motion::segment_starts`], the first excepted): the simulation starts
+/// over there, as `bipmirror simulate` does.
+fn filtered_postures(store: &FrameStore) -> Result<Vec<(f64, Q, bool)>, SeriesError> {
     let motion = PostureSeries::from_rows(raw_postures(store))?.motion(DEFAULT_CUTOFF_HZ)?;
-    Ok(motion.time.into_iter().zip(motion.q).collect())
+    let mut starts = motion.segment_starts.iter().skip(1).peekable();
+    Ok(motion
+        .time
+        .into_iter()
+        .zip(motion.q)
+        .map(|(t, q)| (t, q, starts.next_if(|&&s| s == t).is_some()))
+        .collect())
 }
 
 fn set_target(shown: Res<Displayed>, mut target: ResMut<SimulationTarget>) {

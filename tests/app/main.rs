@@ -769,6 +769,39 @@ fn a_recording_is_simulated_on_its_postures_low_passed_zero_phase() {
 }
 
 #[test]
+fn a_recording_with_a_gap_is_simulated_again_after_it() {
+    use bip_dynamics::plugin::Simulator;
+    // As walking2.c3d: nothing seen for 0.7 s (the solver holds its standing posture at the
+    // origin), then the subject walking 2 m away.
+    let mut h = harness_with(DynamicsSettings::default());
+    let rate = h.subject.rate_hz();
+    let rows: Vec<(f64, bip_model::Q)> = (0..1200)
+        .map(|i| {
+            let mut q = h.subject.truth(i.max(400));
+            if i < 400 {
+                q = bip_model::standing();
+            } else {
+                q[15] += 2.0;
+            }
+            (i as f64 / rate, q)
+        })
+        .collect();
+    simulate_postures(&mut h, "gap.csv", rows);
+    let sim = h.app.world().resource::<Simulator>();
+    assert_eq!(
+        sim.worker.status().restarts,
+        1,
+        "started over after the gap"
+    );
+    let track = sim.worker.track();
+    let worst = (0..track.len())
+        .filter_map(|i| track.get(i))
+        .map(|s| s.pelvis_error)
+        .fold(0.0f32, f32::max);
+    assert!(worst < 0.1, "the robot was dragged: pelvis {worst} m off");
+}
+
+#[test]
 fn a_simulated_fall_is_marked_on_the_ghost_for_a_second() {
     use bip_dynamics::plugin::Simulator;
     use bipmirror::app::simulated::{FALL_SHOWN_S, GhostFell};

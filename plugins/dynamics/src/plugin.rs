@@ -32,6 +32,9 @@ pub struct ReferencePosture {
     /// Time of the posture [s] (increasing from one message to the next).
     pub time: f64,
     pub q: Q,
+    /// It follows a gap in a recording: the simulation starts over from it
+    /// ([`SimWorker::start_over_at`]) instead of tracking across.
+    pub start_over: bool,
 }
 
 /// The simulation thread; postures are dropped while it is off.
@@ -123,6 +126,9 @@ fn feed_references(sim: Res<Simulator>, mut postures: MessageReader<ReferencePos
     for p in postures.read() {
         if sim.enabled {
             sim.worker.push_reference(p.time, p.q);
+            if p.start_over {
+                sim.worker.start_over_at(p.time);
+            }
         }
     }
 }

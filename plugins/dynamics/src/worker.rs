@@ -131,6 +131,7 @@ enum Command {
     Reference(f64, Q),
     Configure(SimConfig),
     RestartAt(f64),
+    StartOverAt(f64),
     Finish,
     Clear,
 }
@@ -229,6 +230,7 @@ impl SimWorker {
             filter: causal,
             keep_reference_s: feed.keep_reference_s,
             finished: false,
+            starts: Vec::new(),
             next_sample: 0.0,
             track: track.clone(),
             status: status.clone(),
@@ -268,6 +270,14 @@ impl SimWorker {
     /// Places the robot back on the kinematics at `time` and simulates on from there.
     pub fn restart_at(&self, time: f64) {
         self.send(Command::RestartAt(time));
+    }
+
+    /// The posture at `time`, sent already, follows a gap (a recording's subject gone a while,
+    /// back elsewhere): the reference is cut there ([`crate::sim::Reference::start_segment_at`])
+    /// and, on every run through it, the robot is placed on the kinematics there instead of
+    /// tracking across the gap.
+    pub fn start_over_at(&self, time: f64) {
+        self.send(Command::StartOverAt(time));
     }
 
     /// No more postures: simulate up to the last one (until then the thread stays one posture
@@ -364,6 +374,8 @@ struct Runner {
     keep_reference_s: Option<f64>,
     /// No more postures will come.
     finished: bool,
+    /// Where the robot is placed on the kinematics again when the run gets there (increasing).
+    starts: Vec<f64>,
     next_sample: f64,
     track: Arc<RwLock<SimTrack>>,
     status: Arc<Mutex<WorkerStatus>>,
@@ -460,9 +472,19 @@ impl Runner {
                     self.status().restarts += 1;
                 }
             }
+            Command::StartOverAt(t) => {
+                let cut = self
+                    .sim
+                    .as_mut()
+                    .is_some_and(|sim| sim.start_reference_segment_at(t));
+                if cut && self.starts.last().is_none_or(|&last| t > last) {
+                    self.starts.push(t);
+                }
+            }
             Command::Finish => self.finished = true,
             Command::Clear => {
                 self.finished = false;
+                self.starts.clear();
                 self.sim = None;
                 self.first = None;
                 self.gate = PostureGate::default();
@@ -578,6 +600,17 @@ impl Runner {
             dt = sim.config().dt;
             if sim.time() + 0.5 * dt > end {
                 break;
+            }
+            // The next step would pass a start-over: the robot is placed there instead.
+            let k = self.starts.partition_point(|&r| r <= sim.time() + 0.5 * dt);
+            if let Some(&r) = self.starts.get(k)
+                && sim.time() + dt > r - 1e-9
+            {
+                sim.restart_at(r);
+                self.next_sample = r;
+                self.record();
+                self.status().restarts += 1;
+                continue;
             }
             let s = sim.step();
             let due = s.event.is_some() || s.time + 0.5 * dt >= self.next_sample;

@@ -324,6 +324,11 @@ impl Simulation {
         &self.reference
     }
 
+    /// Cuts the reference at its posture at `t` (see [`Reference::start_segment_at`]).
+    pub fn start_reference_segment_at(&mut self, t: f64) -> bool {
+        self.reference.start_segment_at(t)
+    }
+
     /// Appends a reference posture (live feeding; see [`Reference::push`]).
     pub fn push_reference(&mut self, time: f64, q: Q) -> Result<(), ReferenceError> {
         self.reference.push(time, q)

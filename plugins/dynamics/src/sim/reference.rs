@@ -5,6 +5,10 @@
 //! on the (possibly non-uniform) time grid; the body dimensions q22..q25 of the first posture are
 //! the robot's, for the whole series.
 //!
+//! A series may be cut into segments ([`Reference::start_segment_at`]: a recording's subject
+//! gone for a while, back elsewhere): central differences then stay within a segment (one-sided
+//! at its ends) and nothing is interpolated across a cut (the last posture before it is held).
+//!
 //! Central differences are not stored: they are computed from the neighbouring postures when a
 //! sample needs them (208 bytes a posture instead of 544 with its rates, so an hour of a recording
 //! at 200 Hz keeps 150 MB of postures instead of 392 MB), with the same arithmetic as when they
@@ -65,6 +69,8 @@ pub struct Reference {
     time: Vec<f64>,
     q: Vec<Q>,
     rates: Derivatives,
+    /// Indices of the postures that start a segment (increasing, never 0).
+    cuts: Vec<usize>,
 }
 
 impl Reference {
@@ -76,6 +82,7 @@ impl Reference {
             time,
             q,
             rates: Derivatives::Central { head: None },
+            cuts: Vec::new(),
         })
     }
 
@@ -108,6 +115,7 @@ impl Reference {
             time,
             q,
             rates: Derivatives::Stored { qd, qdd },
+            cuts: Vec::new(),
         })
     }
 
@@ -169,6 +177,28 @@ impl Reference {
         Ok(())
     }
 
+    /// Starts a new segment at the posture at time `t` (not the first): its rates and the next
+    /// ones are differenced from it on, and nothing is interpolated from the posture before.
+    /// False when no posture (but the first) is at `t`.
+    pub fn start_segment_at(&mut self, t: f64) -> bool {
+        let k = self.time.partition_point(|&x| x < t);
+        if k == 0 || self.time.get(k) != Some(&t) {
+            return false;
+        }
+        if self.cuts.last().is_none_or(|&c| k > c) {
+            self.cuts.push(k);
+        }
+        true
+    }
+
+    /// The first and last posture indices of the segment of posture `i`.
+    fn segment(&self, i: usize) -> (usize, usize) {
+        let c = self.cuts.partition_point(|&c| c <= i);
+        let lo = if c == 0 { 0 } else { self.cuts[c - 1] };
+        let hi = self.cuts.get(c).map_or(self.time.len(), |&c| c) - 1;
+        (lo, hi)
+    }
+
     /// Drops the postures before the last one at or before `t` (a live stream keeps only its
     /// recent past): the reference then starts there. Nothing is dropped when that is the first.
     pub fn forget_before(&mut self, t: f64) {
@@ -186,6 +216,10 @@ impl Reference {
             }
             self.time.drain(..k);
             self.q.drain(..k);
+            self.cuts.retain(|&c| c > k);
+            for c in &mut self.cuts {
+                *c -= k;
+            }
         }
     }
 
@@ -256,6 +290,10 @@ impl Reference {
             return at(n - 1, t == t1);
         }
         let k = self.time.partition_point(|&x| x <= t) - 1;
+        if self.cuts.binary_search(&(k + 1)).is_ok() {
+            // The last posture before a cut, held until the next segment starts.
+            return at(k, true);
+        }
         let w = (t - self.time[k]) / (self.time[k + 1] - self.time[k]);
         let mut s = at(k, true);
         let next = at(k + 1, true);
@@ -273,7 +311,11 @@ impl Reference {
     fn rates_at(&self, i: usize) -> Rates {
         match &self.rates {
             Derivatives::Central { head: Some(h) } if i == 0 => *h,
-            Derivatives::Central { .. } => central(&self.time, &self.q, i),
+            Derivatives::Central { .. } if self.cuts.is_empty() => central(&self.time, &self.q, i),
+            Derivatives::Central { .. } => {
+                let (lo, hi) = self.segment(i);
+                central(&self.time[lo..=hi], &self.q[lo..=hi], i - lo)
+            }
             Derivatives::Stored { qd, qdd } => (qd[i], qdd[i]),
         }
     }
@@ -359,6 +401,42 @@ mod tests {
         assert!((s.qd[2] - 3.0 * 0.055).abs() < 1e-9);
         assert!((s.qdd[2] - 3.0).abs() < 1e-9);
         assert_eq!(r.sample(5.0).qd, [0.0; NV]);
+    }
+
+    #[test]
+    fn a_cut_keeps_each_segment_differenced_on_its_own() {
+        // The second half of the parabola 1 rad further on: a jump a cut must hide.
+        let whole = parabola(11);
+        let q = whole
+            .postures()
+            .iter()
+            .enumerate()
+            .map(|(i, q)| {
+                let mut q = *q;
+                if i >= 5 {
+                    q[2] += 1.0;
+                }
+                q
+            })
+            .collect();
+        let mut r = Reference::new(whole.times().to_vec(), q).unwrap();
+        assert!(!r.start_segment_at(0.0) && !r.start_segment_at(0.047));
+        assert!(r.start_segment_at(0.05));
+        // The rates beside the cut are the parabola's (one-sided there), not the jump's.
+        for t in [0.04, 0.05, 0.06] {
+            let (cut, smooth) = (r.sample(t), whole.sample(t));
+            assert!(
+                (cut.qd[2] - smooth.qd[2]).abs() < 0.02,
+                "{t}: {} vs {}",
+                cut.qd[2],
+                smooth.qd[2]
+            );
+        }
+        // Held across the cut: no interpolation toward the jump.
+        assert_eq!(r.sample(0.047).q, r.sample(0.04).q);
+        // Forgetting the past moves the cut with the postures.
+        r.forget_before(0.02);
+        assert_eq!(r.sample(0.047).q, r.sample(0.04).q);
     }
 
     #[test]

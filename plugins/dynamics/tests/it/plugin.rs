@@ -14,8 +14,11 @@ fn plugin_shows_the_track_at_the_target_forward_and_back() {
     let mut app = App::new();
     app.add_plugins((MinimalPlugins, DynamicsPlugin::default()));
     for (t, q) in reference.times().iter().zip(reference.postures()) {
-        app.world_mut()
-            .write_message(ReferencePosture { time: *t, q: *q });
+        app.world_mut().write_message(ReferencePosture {
+            time: *t,
+            q: *q,
+            start_over: false,
+        });
     }
     app.update();
     app.world().resource::<Simulator>().worker.finish();

@@ -188,6 +188,65 @@ fn the_thread_stays_one_posture_behind_until_told_there_are_no_more() {
     assert!(worker.wait_until(reference.span().1, WAIT));
 }
 
+/// A squat whose second half stands 2 m further on (a recording's subject gone for a while):
+/// told to start over where it jumps, the thread places the robot there, the same run at every
+/// pace of feeding; not told, it drags the robot across.
+#[test]
+fn a_start_over_places_the_robot_after_a_jump_at_any_pace() {
+    let squat = squat(0.3, 1.0, 1.5);
+    let jump = squat.times()[squat.times().len() / 2];
+    let postures: Vec<_> = squat
+        .times()
+        .iter()
+        .zip(squat.postures())
+        .map(|(&t, q)| {
+            let mut q = *q;
+            if t >= jump {
+                q[15] += 2.0;
+            }
+            q
+        })
+        .collect();
+    let reference = Reference::new(squat.times().to_vec(), postures).unwrap();
+    let end = reference.span().1;
+    let run = |start_over: bool, pause_every: usize| {
+        let worker = SimWorker::start(Model::bip2000(), config()).unwrap();
+        for (i, (&t, q)) in reference
+            .times()
+            .iter()
+            .zip(reference.postures())
+            .enumerate()
+        {
+            worker.push_reference(t, *q);
+            if start_over && t == jump {
+                worker.start_over_at(t);
+            }
+            if pause_every > 0 && i % pause_every == 0 {
+                std::thread::sleep(Duration::from_millis(3));
+            }
+        }
+        worker.finish();
+        assert!(worker.wait_until(end, WAIT), "the thread reaches the end");
+        let track = worker.track();
+        let samples: Vec<TrackSample> = (0..track.len()).map(|i| *track.get(i).unwrap()).collect();
+        (samples, worker.status().restarts)
+    };
+    let worst =
+        |samples: &[TrackSample]| samples.iter().map(|s| s.pelvis_error).fold(0.0, f32::max);
+    let (placed, restarts) = run(true, 0);
+    assert_eq!(restarts, 1);
+    assert!(worst(&placed) < 0.05, "pelvis off by {} m", worst(&placed));
+    assert!(
+        placed
+            .iter()
+            .any(|s| (s.time - jump).abs() < 1e-9 && s.pelvis_error == 0.0),
+        "placed on the kinematics at the jump"
+    );
+    assert_eq!(run(true, 7).0, placed, "the same run whatever the pace");
+    let (dragged, _) = run(false, 0);
+    assert!(worst(&dragged) > 0.3, "dragged: {} m", worst(&dragged));
+}
+
 #[test]
 fn restart_settings_refusals_and_clear() {
     let reference = squat(0.3, 1.0, 1.0);
