@@ -99,6 +99,14 @@ impl DynamicsView<'_, '_> {
                 .on_hover_text("a bounded pelvis wrench toward the kinematics (the residual)");
             ui.checkbox(&mut s.side_by_side, "side by side");
         });
+        if s.side_by_side {
+            ui.add(
+                egui::Slider::new(&mut s.side_offset_m, 0.3..=3.0)
+                    .text("offset")
+                    .suffix(" m"),
+            )
+            .on_hover_text("how far beside the kinematic robot the simulated one stands");
+        }
         let dragging = ui
             .horizontal(|ui| {
                 let mu = ui.add(egui::Slider::new(&mut s.mu, 0.0..=1.5).text("μ"));

@@ -9,7 +9,7 @@
 
 use super::scene::SceneToggles;
 use super::session::{AppMode, Displayed, SessionSystems};
-use super::simulated::{DynamicsSettings, SIDE_OFFSET_M};
+use super::simulated::DynamicsSettings;
 use bevy::prelude::*;
 use bip_capture::files::ForcePlates;
 use bip_dynamics::plugin::{DynamicsSystems, SimulatedState};
@@ -139,11 +139,7 @@ fn draw_simulated(
     };
     let same_time = (shown.time - sample.time).abs() <= 2.0 * SAMPLE_INTERVAL_S;
     // The ghost is drawn beside the kinematic robot when asked; its arrows go with it.
-    let ghost_offset = if settings.side_by_side {
-        Vec3::new(0.0, 0.0, SIDE_OFFSET_M as f32)
-    } else {
-        Vec3::ZERO
-    };
+    let ghost_offset = Vec3::new(0.0, 0.0, settings.ghost_offset_m() as f32);
     for foot in 0..2 {
         for (source, colour, offset) in [
             (ForceSource::Simulated, SIMULATED, ghost_offset),

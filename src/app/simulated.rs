@@ -6,7 +6,7 @@
 use super::session::AppMode;
 use super::session::{Displayed, SessionSystems};
 use crate::pipeline::simulation::Continuity;
-pub use crate::pipeline::simulation::{DynamicsSettings, GainsPreset, SIDE_OFFSET_M};
+pub use crate::pipeline::simulation::{DynamicsSettings, GainsPreset};
 use bevy::prelude::*;
 use bip_dynamics::plugin::{
     DynamicsPlugin, DynamicsSystems, ReferencePosture, SimulatedState, SimulationTarget, Simulator,
@@ -295,9 +295,7 @@ fn pose_ghost(
         .map(|s| s.time);
     fell.set_if_neq(GhostFell(last_fall));
     let mut q = sample.posture(&shown.q);
-    if settings.side_by_side {
-        q[17] += SIDE_OFFSET_M;
-    }
+    q[17] += settings.ghost_offset_m();
     robot.q = q;
     *visibility = Visibility::Inherited;
 }

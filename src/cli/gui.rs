@@ -307,6 +307,7 @@ impl DynamicsArgs {
             mu: self.mu,
             gains: self.gains,
             side_by_side: self.side_by_side,
+            ..DynamicsSettings::default()
         })
     }
 }

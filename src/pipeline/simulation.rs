@@ -10,7 +10,7 @@ use bip_model::{Model, Q};
 use std::sync::Arc;
 use std::time::Duration;
 
-/// How far to the side the simulated robot stands when side by side [m].
+/// How far to the side the simulated robot stands when side by side, by default [m].
 pub const SIDE_OFFSET_M: f64 = 0.9;
 
 /// Joint PD gains, by name.
@@ -63,8 +63,11 @@ pub struct DynamicsSettings {
     /// Friction coefficient of the feet.
     pub mu: f64,
     pub gains: GainsPreset,
-    /// The ghost stands [`SIDE_OFFSET_M`] to the side instead of over the kinematic robot.
+    /// The ghost stands [`DynamicsSettings::side_offset_m`] to the side instead of over the
+    /// kinematic robot.
     pub side_by_side: bool,
+    /// How far to the side (model Z) when side by side [m] ([`SIDE_OFFSET_M`] by default).
+    pub side_offset_m: f64,
 }
 
 impl Default for DynamicsSettings {
@@ -75,11 +78,21 @@ impl Default for DynamicsSettings {
             mu: SimConfig::default().mu,
             gains: GainsPreset::Default,
             side_by_side: false,
+            side_offset_m: SIDE_OFFSET_M,
         }
     }
 }
 
 impl DynamicsSettings {
+    /// Where the ghost stands from the kinematic robot (model Z) [m]: 0 when overlaid.
+    pub fn ghost_offset_m(&self) -> f64 {
+        if self.side_by_side {
+            self.side_offset_m
+        } else {
+            0.0
+        }
+    }
+
     /// What the simulation runs with.
     pub fn sim_config(&self) -> SimConfig {
         SimConfig {

@@ -550,6 +550,7 @@ fn a_saved_session_opens_again_with_its_frames_and_settings() {
         mu: 0.55,
         gains: GainsPreset::Stiff,
         side_by_side: true,
+        side_offset_m: 1.7,
     };
     h.app.insert_resource(dynamics);
     let dir = tempfile::tempdir().expect("temporary directory");
@@ -707,6 +708,20 @@ fn the_simulated_robot_follows_the_live_stream_and_scrubs_with_it() {
     let sim = h.app.world().resource::<Simulator>();
     assert_eq!(back, *sim.worker.track().at(t).unwrap());
     assert!(t - back.time < 0.0051 && back.time <= t);
+
+    // Side by side, at the offset asked for (nothing simulated again).
+    h.app
+        .world_mut()
+        .resource_mut::<DynamicsSettings>()
+        .side_by_side = true;
+    h.app
+        .world_mut()
+        .resource_mut::<DynamicsSettings>()
+        .side_offset_m = 1.2;
+    h.app.update();
+    let ghost_q = h.app.world().get::<Robot>(ghost).expect("ghost robot").q;
+    assert!((ghost_q[17] - f64::from(back.q[17]) - 1.2).abs() < 1e-9);
+    assert_eq!(simulated_at_playhead(h.app.world()), Some(back));
 
     // Off: no ghost; on again: simulated again from the start of the pause buffer.
     h.app.world_mut().resource_mut::<DynamicsSettings>().enabled = false;
