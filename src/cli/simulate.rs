@@ -106,11 +106,14 @@ pub fn run(a: SimulateArgs) -> CliResult {
         );
         ground.to_belt_frame(&mut motion);
     }
+    let starts = std::mem::take(&mut motion.segment_starts);
+    let mut reference = Reference::with_derivatives(motion.time, motion.q, motion.qd, motion.qdd)
+        .map_err(|e| format!("{input}: {e}"))?;
     // After a gap the series says nothing of (a subject out of the volume), the simulated robot
     // is placed on the kinematics again instead of tracking the jump.
-    let restarts = motion.segment_starts.get(1..).unwrap_or_default().to_vec();
-    let reference = Reference::with_derivatives(motion.time, motion.q, motion.qd, motion.qdd)
-        .map_err(|e| format!("{input}: {e}"))?;
+    for &t in starts.iter().skip(1) {
+        reference.start_segment_at(t);
+    }
     let config = SimConfig {
         dt: a.dt,
         assist: match a.assist {
@@ -127,7 +130,7 @@ pub fn run(a: SimulateArgs) -> CliResult {
         ..SimConfig::default()
     };
     let sim = Simulation::new(model, reference, config)?;
-    let run = simulate(sim, &restarts, !a.json)?;
+    let run = simulate(sim, !a.json)?;
     if let Some(path) = &a.output {
         std::fs::write(path, csv_text(&run.rows))
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
@@ -165,13 +168,8 @@ fn assist_gains(a: &SimulateArgs) -> Result<AssistGains, String> {
     })
 }
 
-/// Steps `sim` through its reference, placing it on the kinematics again at each time of
-/// `restarts` (increasing).
-fn simulate(
-    mut sim: Simulation,
-    restarts: &[f64],
-    progress: bool,
-) -> Result<Run, Box<dyn std::error::Error>> {
+/// Steps `sim` through its reference.
+fn simulate(mut sim: Simulation, progress: bool) -> Result<Run, Box<dyn std::error::Error>> {
     let times = sim.reference().times().to_vec();
     let dt = sim.config().dt;
     let total_steps = ((times[times.len() - 1] - times[0]) / dt).round() as usize;
@@ -190,13 +188,7 @@ fn simulate(
     let mut reference = Vec::with_capacity(times.len());
     let mut metrics = RunMetrics::new();
     let mut step_us = Vec::with_capacity(total_steps + 1);
-    let mut restarts = restarts.iter().peekable();
-    let mut placed = 0;
     for (k, &t) in times.iter().enumerate() {
-        if restarts.next_if(|&&r| r <= t + 0.5 * dt).is_some() {
-            sim.restart_at(t);
-            placed += 1;
-        }
         while sim.time() + 0.5 * dt <= t {
             let start = Instant::now();
             sim.step();
@@ -224,7 +216,7 @@ fn simulate(
         step_us,
         steps: sim.steps(),
         fell_at,
-        restarts: placed,
+        restarts: sim.reference().cuts_until(sim.time()),
     })
 }
 

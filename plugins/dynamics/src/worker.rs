@@ -100,6 +100,11 @@ impl ReferenceFilter {
     }
 }
 
+/// The reference's cuts a run went through up to its time (each a restart at the kinematics).
+fn sim_cuts(sim: Option<&Simulation>) -> usize {
+    sim.map_or(0, |s| s.reference().cuts_until(s.time()))
+}
+
 /// Wall time the thread steps before it looks at new postures and commands again.
 const SLICE: Duration = Duration::from_millis(5);
 
@@ -152,7 +157,8 @@ pub struct WorkerStatus {
     /// Postures kept, and their memory [bytes].
     pub reference_postures: usize,
     pub reference_bytes: usize,
-    /// Restarts asked for.
+    /// Restarts asked for, and the cuts of the reference gone through (after a gap in a
+    /// recording: each places the robot on the kinematics).
     pub restarts: usize,
     /// Postures refused (non-finite, out of time order) and the last reason.
     pub refused: u64,
@@ -230,7 +236,7 @@ impl SimWorker {
             filter: causal,
             keep_reference_s: feed.keep_reference_s,
             finished: false,
-            starts: Vec::new(),
+            restarts_asked: 0,
             next_sample: 0.0,
             track: track.clone(),
             status: status.clone(),
@@ -374,8 +380,8 @@ struct Runner {
     keep_reference_s: Option<f64>,
     /// No more postures will come.
     finished: bool,
-    /// Where the robot is placed on the kinematics again when the run gets there (increasing).
-    starts: Vec<f64>,
+    /// Restarts asked for ([`SimWorker::restart_at`]).
+    restarts_asked: usize,
     next_sample: f64,
     track: Arc<RwLock<SimTrack>>,
     status: Arc<Mutex<WorkerStatus>>,
@@ -469,22 +475,20 @@ impl Runner {
                     self.track().truncate_from(now);
                     self.next_sample = now;
                     self.record();
-                    self.status().restarts += 1;
+                    self.restarts_asked += 1;
+                    let cuts = sim_cuts(self.sim.as_ref());
+                    self.status().restarts = self.restarts_asked + cuts;
                 }
             }
             Command::StartOverAt(t) => {
-                let cut = self
-                    .sim
-                    .as_mut()
-                    .is_some_and(|sim| sim.start_reference_segment_at(t));
-                if cut && self.starts.last().is_none_or(|&last| t > last) {
-                    self.starts.push(t);
+                if let Some(sim) = self.sim.as_mut() {
+                    sim.start_reference_segment_at(t);
                 }
             }
             Command::Finish => self.finished = true,
             Command::Clear => {
                 self.finished = false;
-                self.starts.clear();
+                self.restarts_asked = 0;
                 self.sim = None;
                 self.first = None;
                 self.gate = PostureGate::default();
@@ -601,17 +605,6 @@ impl Runner {
             if sim.time() + 0.5 * dt > end {
                 break;
             }
-            // The next step would pass a start-over: the robot is placed there instead.
-            let k = self.starts.partition_point(|&r| r <= sim.time() + 0.5 * dt);
-            if let Some(&r) = self.starts.get(k)
-                && sim.time() + dt > r - 1e-9
-            {
-                sim.restart_at(r);
-                self.next_sample = r;
-                self.record();
-                self.status().restarts += 1;
-                continue;
-            }
             let s = sim.step();
             let due = s.event.is_some() || s.time + 0.5 * dt >= self.next_sample;
             if due {
@@ -643,6 +636,7 @@ impl Runner {
         let factor = self.simulated_s / self.stepping.as_secs_f64().max(1e-9);
         let mut status = self.status();
         status.simulated_until = Some(until);
+        status.restarts = self.restarts_asked + sim_cuts(Some(sim));
         status.falls = falls;
         status.realtime_factor = factor;
         status.reference_postures = sim.reference().len();

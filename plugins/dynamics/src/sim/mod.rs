@@ -324,7 +324,8 @@ impl Simulation {
         &self.reference
     }
 
-    /// Cuts the reference at its posture at `t` (see [`Reference::start_segment_at`]).
+    /// Cuts the reference at its posture at `t` (see [`Reference::start_segment_at`]): a step
+    /// that would pass it places the robot on the reference there instead.
     pub fn start_reference_segment_at(&mut self, t: f64) -> bool {
         self.reference.start_segment_at(t)
     }
@@ -485,11 +486,19 @@ impl Simulation {
         self.cache.push(self.snapshot());
     }
 
-    /// One time step.
+    /// One time step; where the reference is cut within it, the restart at the cut instead.
     pub fn step(&mut self) -> &SimState {
         let dt = self.config.dt;
         let t0 = self.state.time;
         let t1 = self.origin_time + (self.steps_since_origin + 1) as f64 * dt;
+        if let Some(cut) = self.reference.cut_within(t0, t1) {
+            // The reference starts a new segment (after a gap): the robot is placed on it there
+            // instead of tracking across, on every run through it.
+            let total = self.total_steps;
+            self.restart_internal(cut);
+            self.total_steps = total;
+            return &self.state;
+        }
         let now = self.reference.sample(t0);
         let target = self.reference.sample(t1);
 

@@ -191,6 +191,21 @@ impl Reference {
         true
     }
 
+    /// The time of the first cut after `t0` and at or before `t1` (a step over it must start the
+    /// next segment there instead).
+    pub fn cut_within(&self, t0: f64, t1: f64) -> Option<f64> {
+        let k = self.cuts.partition_point(|&c| self.time[c] <= t0);
+        self.cuts
+            .get(k)
+            .map(|&c| self.time[c])
+            .filter(|&t| t <= t1 + 1e-9)
+    }
+
+    /// How many segments start at or before `t` (the cuts a run up to `t` went through).
+    pub fn cuts_until(&self, t: f64) -> usize {
+        self.cuts.partition_point(|&c| self.time[c] <= t + 1e-9)
+    }
+
     /// The first and last posture indices of the segment of posture `i`.
     fn segment(&self, i: usize) -> (usize, usize) {
         let c = self.cuts.partition_point(|&c| c <= i);
