@@ -127,6 +127,7 @@ pub fn run(a: SimulateArgs) -> CliResult {
         substeps: a.substeps,
         pgs_iterations: a.pgs_iterations,
         snapshot_every: a.snapshot_every,
+        ground_y: Some(ground.height_m),
         ..SimConfig::default()
     };
     let sim = Simulation::new(model, reference, config)?;

@@ -169,6 +169,32 @@ fn simulate_starts_again_after_a_gap_in_the_postures() {
     assert!(pelvis < 0.05, "the robot was dragged {pelvis} m: {j}");
 }
 
+/// The simulated ground is the trial's (where its stance soles are), not the first posture's
+/// lowest sole corner: a recording whose first row is a posture held before the subject came
+/// into view (walking2.c3d: standing at the origin, its soles 2 cm above where the subject's
+/// stand) is tracked on the subject's floor (it was 2 cm too high all along).
+#[test]
+fn simulate_stands_on_the_floor_of_the_trial() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("lower.csv");
+    let mut text = postures(300);
+    let height = bip_model::standing()[16];
+    for row in 2..=300 {
+        text = with_field(&text, row, 17, &(height - 0.02).to_string());
+    }
+    std::fs::write(&path, text).expect("write the input");
+    let out = bipmirror(&["simulate", path.to_str().expect("UTF-8"), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON figures");
+    assert!(j["fell_at_s"].is_null(), "{j}");
+    let pelvis = j["tracking"]["pelvis_rms_m"].as_f64().expect("pelvis RMS");
+    assert!(pelvis < 0.008, "the pelvis was {pelvis} m off: {j}");
+}
+
 /// Column `name` of an OpenSim `.mot` file.
 fn mot_column(text: &str, name: &str) -> Vec<f64> {
     bip_capture::files::sto::read(text.as_bytes())

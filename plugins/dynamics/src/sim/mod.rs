@@ -95,6 +95,9 @@ pub struct SimConfig {
     pub snapshot_every: usize,
     /// After a fall, restart from the reference (otherwise keep simulating the fallen robot).
     pub restart_on_fall: bool,
+    /// Height of the ground plane [m] (world Y), the trial's ([`crate::Ground::estimate`]);
+    /// `None`: the lowest sole corner of the first posture.
+    pub ground_y: Option<f64>,
 }
 
 impl Default for SimConfig {
@@ -111,6 +114,7 @@ impl Default for SimConfig {
             pgs_iterations: 4,
             snapshot_every: 100,
             restart_on_fall: true,
+            ground_y: None,
         }
     }
 }
@@ -199,7 +203,7 @@ pub struct Simulation {
     layout: Layout,
     integration: Integration,
     reference: Reference,
-    /// Height of the ground plane: the lowest sole corner of the first posture.
+    /// Height of the ground plane ([`SimConfig::ground_y`], or the lowest sole corner of the first posture).
     ground_y: f64,
     world: PhysicsWorld,
     handles: Handles,
@@ -235,6 +239,9 @@ impl Simulation {
         if !(config.mu >= 0.0 && config.mu.is_finite()) {
             return Err(SimError::Config("the friction coefficient must be ≥ 0"));
         }
+        if config.ground_y.is_some_and(|y| !y.is_finite()) {
+            return Err(SimError::Config("the ground height must be finite"));
+        }
         if config.substeps == 0 || config.pgs_iterations == 0 {
             return Err(SimError::Config("substeps and iterations must be ≥ 1"));
         }
@@ -248,16 +255,19 @@ impl Simulation {
         let first = reference.sample(reference.span().0);
         let mut data_sim = model.new_data();
         model.forward_kinematics(&mut data_sim, &first.q);
-        let ground_y = layout
-            .feet
-            .iter()
-            .flat_map(|f| {
-                let pose = data_sim.frame_pose(layout.links[f.link].frame);
-                f.sole
-                    .iter()
-                    .map(move |c| (pose * nalgebra::Point3::from(*c)).y)
-            })
-            .fold(f64::INFINITY, f64::min);
+        let lowest_corner = || {
+            layout
+                .feet
+                .iter()
+                .flat_map(|f| {
+                    let pose = data_sim.frame_pose(layout.links[f.link].frame);
+                    f.sole
+                        .iter()
+                        .map(move |c| (pose * nalgebra::Point3::from(*c)).y)
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let ground_y = config.ground_y.unwrap_or_else(lowest_corner);
         let contacts = ContactSolver::new(
             &model,
             ContactConfig {
