@@ -32,6 +32,10 @@ pub struct CalibrateArgs {
     /// Calibrate the body dimensions only (keep the set's marker positions).
     #[arg(long)]
     pub no_offsets: bool,
+    /// Level the soles at mid-stance (turn each foot's calibrated markers about the ankle;
+    /// Plug-in Gait's "foot flat"; all frames of a static trial are mid-stance).
+    #[arg(long)]
+    pub foot_flat: bool,
     /// Print the subject as JSON instead of the report.
     #[arg(long)]
     pub json: bool,
@@ -49,6 +53,7 @@ pub fn run(a: CalibrateArgs) -> CliResult {
     set.resolve(&rec.labels)?;
     let cfg = SolverConfig {
         calibrate_offsets: !a.no_offsets,
+        foot_flat: a.foot_flat,
         ..SolverConfig::default()
     };
     let c = calibrate_frames(&model, &set, &cfg, &rec.frames, a.window)?;
@@ -83,6 +88,15 @@ pub fn run(a: CalibrateArgs) -> CliResult {
         c.rms_before_m * 1e3,
         subject.condition
     )?;
+    for l in &c.feet_levelled {
+        writeln!(
+            out,
+            "  foot flat: {} markers turned {:.1}° about the ankle (level on {} mid-stance frames)",
+            model.frame_name(l.frame),
+            l.turn_rad.to_degrees(),
+            l.stance_frames
+        )?;
+    }
     writeln!(
         out,
         "  {:<16} {:>9} {:>10} {:>9}  offset [mm]",

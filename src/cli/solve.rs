@@ -60,6 +60,11 @@ pub struct SolveArgs {
     /// whenever the set has markers that are not model tags).
     #[arg(long)]
     pub calibrate_offsets: bool,
+    /// Level the soles at mid-stance in the calibration (turn each foot's calibrated markers
+    /// about the ankle; Plug-in Gait's "foot flat"): for the dynamics, whose contacts need the
+    /// stance foot on the floor (docs/dynamics.md).
+    #[arg(long)]
+    pub foot_flat: bool,
     /// Joint limits: human ranges or the robot's stops.
     #[arg(long, value_enum, default_value_t = LimitsArg::Human)]
     pub limits: LimitsArg,
@@ -329,6 +334,7 @@ fn solver_config(
             LimitsArg::Robot => LimitSet::Robot,
         },
         calibrate_offsets: a.calibrate_offsets,
+        foot_flat: a.foot_flat,
         ..SolverConfig::default()
     };
     if let Some(w) = a.prior_weight {

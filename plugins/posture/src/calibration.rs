@@ -27,6 +27,7 @@ use bip_model::{BodyPoint, Bounds, DIMS_START, Model, NQ, Q};
 
 use crate::angles::{is_rotation, wrap_q};
 use crate::config::{SolverConfig, SolverError};
+use crate::foot_flat::{Levelled, level_feet};
 
 /// Pose unknowns of one frame (q1..q21).
 const NP: usize = DIMS_START;
@@ -70,6 +71,9 @@ pub struct Calibration {
     pub condition: f64,
     /// Why the calibration should not be trusted (empty: trusted).
     pub warnings: Vec<String>,
+    /// Feet whose calibrated markers were turned to put the sole level at mid-stance
+    /// ([`crate::foot_flat`]; the residuals above are those of the fit before).
+    pub feet_levelled: Vec<Levelled>,
 }
 
 impl Calibration {
@@ -436,63 +440,21 @@ pub fn calibrate(
         (sum / n.max(1) as f64).sqrt()
     };
     let rms_before_m = rms_of(&problem.cost(&poses, &shared).1);
-    let mut objective = problem.objective(&poses, &shared);
-    let mut mu = 1e-3;
-    let mut iterations = 0;
-    let mut done = false;
-    while !done && iterations < MAX_ITERATIONS {
-        iterations += 1;
-        let (blocks, v, es) = problem.linearise(&poses, &shared);
-        let mut accepted = false;
-        while mu < 1e10 {
-            let Some((dx, ds)) = problem.step(&blocks, &v, &es, mu) else {
-                mu *= 10.0;
-                continue;
-            };
-            let trial_poses: Vec<Q> = poses
-                .iter()
-                .zip(&dx)
-                .map(|(p, d)| {
-                    let mut q = *p;
-                    for j in 0..NP {
-                        q[j] += d[j];
-                        if !is_rotation(j) {
-                            q[j] = bounds[j].clamp(q[j]);
-                        }
-                    }
-                    wrap_q(&mut q);
-                    q
-                })
-                .collect();
-            let mut trial = Shared {
-                dims: shared.dims,
-                offsets: shared.offsets.clone(),
-            };
-            for d in 0..4 {
-                trial.dims[d] = bounds[DIMS_START + d].clamp(trial.dims[d] + ds[d]);
-            }
-            for (k, o) in trial.offsets.iter_mut().enumerate() {
-                *o += Vector3::new(ds[4 + 3 * k], ds[5 + 3 * k], ds[6 + 3 * k]);
-            }
-            let trial_objective = problem.objective(&trial_poses, &trial);
-            let step_norm = ds
-                .amax()
-                .max(dx.iter().map(|d| d.amax()).fold(0.0, f64::max));
-            if trial_objective <= objective {
-                let decrease = objective - trial_objective;
-                poses = trial_poses;
-                shared = trial;
-                objective = trial_objective;
-                mu = (mu / 3.0).max(1e-12);
-                accepted = true;
-                done = step_norm < 1e-10 || decrease <= 1e-14 * objective.max(1e-30);
-                break;
-            }
-            mu *= 4.0;
-        }
-        if !accepted {
-            break;
-        }
+    let mut iterations = fit(problem, bounds, &mut poses, &mut shared);
+    let feet_levelled = if cfg.foot_flat {
+        level_feet(
+            problem.model,
+            problem.base,
+            offset_markers,
+            &mut shared.offsets,
+            &poses,
+            &shared.dims,
+        )
+    } else {
+        Vec::new()
+    };
+    if !feet_levelled.is_empty() {
+        iterations += refit_around_feet(problem, bounds, &feet_levelled, &mut poses, &mut shared);
     }
     let (cost, per) = problem.cost(&poses, &shared);
     let rms_m = rms_of(&per);
@@ -535,7 +497,114 @@ pub fn calibrate(
         dims_sd_m,
         condition,
         warnings,
+        feet_levelled,
     })
+}
+
+/// Levenberg-Marquardt on `problem` from `poses` and `shared`; returns the iterations taken.
+fn fit(problem: &Problem, bounds: &[Bounds; NQ], poses: &mut Vec<Q>, shared: &mut Shared) -> usize {
+    let mut objective = problem.objective(poses, shared);
+    let mut mu = 1e-3;
+    let mut iterations = 0;
+    let mut done = false;
+    while !done && iterations < MAX_ITERATIONS {
+        iterations += 1;
+        let (blocks, v, es) = problem.linearise(poses, shared);
+        let mut accepted = false;
+        while mu < 1e10 {
+            let Some((dx, ds)) = problem.step(&blocks, &v, &es, mu) else {
+                mu *= 10.0;
+                continue;
+            };
+            let trial_poses: Vec<Q> = poses
+                .iter()
+                .zip(&dx)
+                .map(|(p, d)| {
+                    let mut q = *p;
+                    for j in 0..NP {
+                        q[j] += d[j];
+                        if !is_rotation(j) {
+                            q[j] = bounds[j].clamp(q[j]);
+                        }
+                    }
+                    wrap_q(&mut q);
+                    q
+                })
+                .collect();
+            let mut trial = Shared {
+                dims: shared.dims,
+                offsets: shared.offsets.clone(),
+            };
+            for d in 0..4 {
+                trial.dims[d] = bounds[DIMS_START + d].clamp(trial.dims[d] + ds[d]);
+            }
+            for (k, o) in trial.offsets.iter_mut().enumerate() {
+                *o += Vector3::new(ds[4 + 3 * k], ds[5 + 3 * k], ds[6 + 3 * k]);
+            }
+            let trial_objective = problem.objective(&trial_poses, &trial);
+            let step_norm = ds
+                .amax()
+                .max(dx.iter().map(|d| d.amax()).fold(0.0, f64::max));
+            if trial_objective <= objective {
+                let decrease = objective - trial_objective;
+                *poses = trial_poses;
+                *shared = trial;
+                objective = trial_objective;
+                mu = (mu / 3.0).max(1e-12);
+                accepted = true;
+                done = step_norm < 1e-10 || decrease <= 1e-14 * objective.max(1e-30);
+                break;
+            }
+            mu *= 4.0;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    iterations
+}
+
+/// After [`level_feet`]: the levelled feet's markers held where they now are, the poses, the
+/// dimensions and the other offsets fitted again around them; returns the iterations taken.
+fn refit_around_feet(
+    problem: &Problem,
+    bounds: &[Bounds; NQ],
+    levelled: &[Levelled],
+    poses: &mut Vec<Q>,
+    shared: &mut Shared,
+) -> usize {
+    let held = |k: usize| {
+        let frame = problem.base[problem.offset_markers[k]].frame;
+        levelled.iter().any(|l| l.frame == frame)
+    };
+    let mut base = problem.base.to_vec();
+    let mut free = Vec::new();
+    for (k, &i) in problem.offset_markers.iter().enumerate() {
+        if held(k) {
+            base[i] = base[i].offset_by(shared.offsets[k]);
+        } else {
+            free.push(k);
+        }
+    }
+    let markers: Vec<usize> = free.iter().map(|&k| problem.offset_markers[k]).collect();
+    let around = Problem {
+        model: problem.model,
+        base: &base,
+        weights: problem.weights,
+        offset_markers: &markers,
+        offset_ridge: free.iter().map(|&k| problem.offset_ridge[k]).collect(),
+        window: problem.window,
+    };
+    let mut rest = Shared {
+        dims: shared.dims,
+        offsets: free.iter().map(|&k| shared.offsets[k]).collect(),
+    };
+    let iterations = fit(&around, bounds, poses, &mut rest);
+    shared.dims = rest.dims;
+    for (j, &k) in free.iter().enumerate() {
+        shared.offsets[k] = rest.offsets[j];
+    }
+    iterations
 }
 
 /// What makes calibrated dimensions untrustworthy: poorly determined, stopped at a bound,

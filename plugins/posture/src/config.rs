@@ -69,6 +69,10 @@ pub struct SolverConfig {
     /// In `Calibrated` mode, also estimate the local offsets of user markers (markers that are
     /// not model tags).
     pub calibrate_offsets: bool,
+    /// With `calibrate_offsets`: turn each foot's calibrated markers so that the sole is level
+    /// at mid-stance ([`crate::foot_flat`], Plug-in Gait's "foot flat"), then fit the rest again.
+    #[serde(default)]
+    pub foot_flat: bool,
     /// A marker whose residual exceeds this [m] and three times the RMS of the others is an
     /// outlier (a swapped or ghost marker): dropped for the frame, which is solved again.
     #[serde(default = "default_outlier_m")]
@@ -116,6 +120,7 @@ impl Default for SolverConfig {
             match_tolerance_rad: 0.1,
             target_std: default_target_std(),
             calibrate_offsets: false,
+            foot_flat: false,
             outlier_threshold_m: default_outlier_m(),
             max_outliers: default_max_outliers(),
         }

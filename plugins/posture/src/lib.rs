@@ -41,6 +41,7 @@ pub mod calibration;
 pub mod clinical;
 pub mod cold_start;
 pub mod config;
+pub mod foot_flat;
 pub mod gauss_newton;
 pub mod history;
 pub mod observability;
