@@ -8,10 +8,12 @@ use super::session::{Displayed, SessionSystems};
 use crate::pipeline::simulation::Continuity;
 pub use crate::pipeline::simulation::{DynamicsSettings, GainsPreset};
 use bevy::prelude::*;
+use bip_dynamics::ground::Ground;
 use bip_dynamics::plugin::{
     DynamicsPlugin, DynamicsSystems, ReferencePosture, SimulatedState, SimulationTarget, Simulator,
 };
 use bip_dynamics::series::{DEFAULT_CUTOFF_HZ, PostureSeries, SeriesError};
+use bip_dynamics::sim::SimConfig;
 use bip_dynamics::worker::{Feed, PostureGate};
 use bip_model::plugin::{Robot, spawn_robot};
 use bip_model::{Model, NQ, Q};
@@ -99,6 +101,17 @@ pub struct Fed {
     start_over: bool,
     /// Why the postures are not fed as they should be (shown in the HUD).
     pub note: Option<String>,
+    /// A recording's ground (the height of its stance soles, as `bipmirror simulate` finds it),
+    /// once solved; `None`: the first posture's lowest sole corner.
+    ground_y: Option<f64>,
+}
+
+/// The thread's settings: the user's, on the ground of the session.
+fn sim_config(settings: &DynamicsSettings, fed: &Fed) -> SimConfig {
+    SimConfig {
+        ground_y: fed.ground_y,
+        ..settings.sim_config()
+    }
 }
 
 fn apply_settings(
@@ -120,8 +133,9 @@ fn apply_settings(
         sim.worker.clear();
         *fed = Fed::default();
     }
-    if sim.worker.status().config != settings.sim_config() {
-        sim.worker.configure(settings.sim_config());
+    let config = sim_config(&settings, &fed);
+    if sim.worker.status().config != config {
+        sim.worker.configure(config);
     }
 }
 
@@ -147,6 +161,11 @@ fn feed_postures(
         if let Err(e) = sim.use_feed(feed) {
             fed.note = Some(format!("the simulation thread could not restart: {e}"));
         }
+        let config = SimConfig {
+            ground_y: None,
+            ..sim.worker.status().config
+        };
+        sim.worker.configure(config);
     }
     if !sim.enabled {
         return;
@@ -154,7 +173,7 @@ fn feed_postures(
     if live {
         feed_live(store, &sim, &mut fed, &mut out);
     } else {
-        feed_recording(store, &mut fed, &mut out);
+        feed_recording(store, &sim, &mut fed, &mut out);
         if fed.pending.is_empty() && fed.postures == store.len() && !fed.finished {
             // No posture will follow the last one.
             sim.worker.finish();
@@ -204,14 +223,31 @@ fn feed_live(
 }
 
 /// Once every frame of the recording is solved: its filtered postures, a slice a frame.
-fn feed_recording(store: &FrameStore, fed: &mut Fed, out: &mut MessageWriter<ReferencePosture>) {
+/// The simulation stands on the recording's ground.
+fn feed_recording(
+    store: &FrameStore,
+    sim: &Simulator,
+    fed: &mut Fed,
+    out: &mut MessageWriter<ReferencePosture>,
+) {
     let n = store.len();
     if fed.postures < n && store.solved() == n {
         fed.postures = n;
-        fed.pending = filtered_postures(store).unwrap_or_else(|e| {
-            fed.note = Some(format!("postures simulated unfiltered: {e}"));
-            Vec::new()
-        });
+        fed.pending = match filtered_postures(store, sim.model()) {
+            Ok((postures, ground)) => {
+                fed.ground_y = ground;
+                let config = SimConfig {
+                    ground_y: ground,
+                    ..sim.worker.status().config
+                };
+                sim.worker.configure(config);
+                postures
+            }
+            Err(e) => {
+                fed.note = Some(format!("postures simulated unfiltered: {e}"));
+                Vec::new()
+            }
+        };
         if fed.pending.is_empty() {
             fed.pending = raw_postures(store)
                 .into_iter()
@@ -253,16 +289,19 @@ fn raw_postures(store: &FrameStore) -> Vec<(f64, Q)> {
 
 /// [`raw_postures`] low-passed zero-phase, each marked when it starts a segment after a gap
 /// ([`bip_dynamics::series::Motion::segment_starts`], the first excepted): the simulation starts
-/// over there, as `bipmirror simulate` does.
-fn filtered_postures(store: &FrameStore) -> Result<Vec<(f64, Q, bool)>, SeriesError> {
+/// over there, as `bipmirror simulate` does; and the ground they stand on ([`Ground::estimate`]).
+type Filtered = (Vec<(f64, Q, bool)>, Option<f64>);
+fn filtered_postures(store: &FrameStore, model: &Model) -> Result<Filtered, SeriesError> {
     let motion = PostureSeries::from_rows(raw_postures(store))?.motion(DEFAULT_CUTOFF_HZ)?;
+    let ground = Ground::estimate(model, &motion).ok().map(|g| g.height_m);
     let mut starts = motion.segment_starts.iter().skip(1).peekable();
-    Ok(motion
+    let postures = motion
         .time
         .into_iter()
         .zip(motion.q)
         .map(|(t, q)| (t, q, starts.next_if(|&&s| s == t).is_some()))
-        .collect())
+        .collect();
+    Ok((postures, ground))
 }
 
 fn set_target(shown: Res<Displayed>, mut target: ResMut<SimulationTarget>) {

@@ -783,6 +783,56 @@ fn a_recording_is_simulated_on_its_postures_low_passed_zero_phase() {
     assert!(track.len() > 300, "{} samples", track.len());
 }
 
+/// The window simulates a recording on the recording's ground, as `bipmirror simulate` does,
+/// not on its first posture's (walking2.c3d's first posture, held before the subject came into
+/// view, stands 2 cm above the subject's floor).
+#[test]
+fn a_recording_is_simulated_on_its_own_ground() {
+    use bip_dynamics::plugin::Simulator;
+    let mut h = harness_with(DynamicsSettings::default());
+    let rows: Vec<(f64, bip_model::Q)> = (0..500)
+        .map(|i| {
+            let t = f64::from(i) / 100.0;
+            let mut q = bip_model::standing();
+            // The trunk sways (no row repeats the one before: none is taken as held).
+            q[14] = 0.05 * (std::f64::consts::PI * t).sin();
+            if i > 0 {
+                q[16] -= 0.02;
+            }
+            (t, q)
+        })
+        .collect();
+    simulate_postures(&mut h, "lower.csv", rows);
+    let sim = h.app.world().resource::<Simulator>();
+    let ground = sim
+        .worker
+        .status()
+        .config
+        .ground_y
+        .expect("the recording's ground");
+    // The subject's floor: 2 cm under the first posture's lowest sole corner.
+    let model = Model::bip2000();
+    let mut data = model.new_data();
+    let q = bip_model::standing();
+    model.forward_kinematics(&mut data, &q);
+    let first_soles = ["T01", "T03", "T11", "T13"]
+        .map(|t| model.tag_index(t).expect("a sole corner tag"))
+        .map(|t| model.point_position(&data, &q, &model.tag_point(t)).y)
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        (ground - (first_soles - 0.02)).abs() < 1e-3,
+        "ground at {ground} m, the first posture's soles at {first_soles} m"
+    );
+    let track = sim.worker.track();
+    let last = track.get(track.len() - 1).expect("a sample");
+    assert!(
+        f64::from(last.pelvis_error) < 0.005,
+        "the pelvis is {} m off its reference",
+        last.pelvis_error
+    );
+}
+
 #[test]
 fn a_recording_with_a_gap_is_simulated_again_after_it() {
     use bip_dynamics::plugin::Simulator;

@@ -179,8 +179,13 @@ fn simulate_stands_on_the_floor_of_the_trial() {
     let path = dir.path().join("lower.csv");
     let mut text = postures(300);
     let height = bip_model::standing()[16];
-    for row in 2..=300 {
-        text = with_field(&text, row, 17, &(height - 0.02).to_string());
+    for row in 1..=300 {
+        // The trunk sways (no row repeats the one before: none is taken as held).
+        let sway = 0.05 * (std::f64::consts::PI * (row - 1) as f64 * 0.01).sin();
+        text = with_field(&text, row, 15, &sway.to_string());
+        if row > 1 {
+            text = with_field(&text, row, 17, &(height - 0.02).to_string());
+        }
     }
     std::fs::write(&path, text).expect("write the input");
     let out = bipmirror(&["simulate", path.to_str().expect("UTF-8"), "--json"]);

@@ -47,6 +47,11 @@ pub struct Simulator {
 }
 
 impl Simulator {
+    /// The robot simulated.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
     /// How the thread takes its postures.
     pub fn feed(&self) -> Feed {
         self.feed

@@ -95,7 +95,7 @@ pub struct SimConfig {
     pub snapshot_every: usize,
     /// After a fall, restart from the reference (otherwise keep simulating the fallen robot).
     pub restart_on_fall: bool,
-    /// Height of the ground plane [m] (world Y), the trial's ([`crate::Ground::estimate`]);
+    /// Height of the ground plane [m] (world Y), the trial's ([`crate::ground::Ground::estimate`]);
     /// `None`: the lowest sole corner of the first posture.
     pub ground_y: Option<f64>,
 }
