@@ -155,18 +155,23 @@ fn simulate_starts_again_after_a_gap_in_the_postures() {
         text = with_field(&text, row, 0, &t.to_string());
         text = with_field(&text, row, 16, &x.to_string());
     }
-    std::fs::write(&path, text).expect("write the input");
+    let j = simulate_json(&path, &text);
+    assert_eq!(j["restarts_after_gaps"], 1, "{j}");
+    assert!(j["fell_at_s"].is_null(), "{j}");
+    let pelvis = j["tracking"]["pelvis_max_m"].as_f64().expect("pelvis max");
+    assert!(pelvis < 0.05, "the robot was dragged {pelvis} m: {j}");
+}
+
+/// Writes `text` to `path` and returns `simulate PATH --json`'s figures (it must succeed).
+fn simulate_json(path: &Path, text: &str) -> serde_json::Value {
+    std::fs::write(path, text).expect("write the input");
     let out = bipmirror(&["simulate", path.to_str().expect("UTF-8"), "--json"]);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON figures");
-    assert_eq!(j["restarts_after_gaps"], 1, "{j}");
-    assert!(j["fell_at_s"].is_null(), "{j}");
-    let pelvis = j["tracking"]["pelvis_max_m"].as_f64().expect("pelvis max");
-    assert!(pelvis < 0.05, "the robot was dragged {pelvis} m: {j}");
+    serde_json::from_slice(&out.stdout).expect("JSON figures")
 }
 
 /// The simulated ground is the trial's (where its stance soles are), not the first posture's
@@ -187,14 +192,7 @@ fn simulate_stands_on_the_floor_of_the_trial() {
             text = with_field(&text, row, 17, &(height - 0.02).to_string());
         }
     }
-    std::fs::write(&path, text).expect("write the input");
-    let out = bipmirror(&["simulate", path.to_str().expect("UTF-8"), "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON figures");
+    let j = simulate_json(&path, &text);
     assert!(j["fell_at_s"].is_null(), "{j}");
     let pelvis = j["tracking"]["pelvis_rms_m"].as_f64().expect("pelvis RMS");
     assert!(pelvis < 0.008, "the pelvis was {pelvis} m off: {j}");
