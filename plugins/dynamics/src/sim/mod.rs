@@ -35,6 +35,8 @@ pub mod build;
 pub mod contact;
 pub mod controller;
 mod convert;
+#[cfg(test)]
+mod mass_matrix_test;
 pub mod metrics;
 pub mod reference;
 mod snapshot;
