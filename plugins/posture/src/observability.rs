@@ -8,7 +8,9 @@
 //! eigenpairs through a Cholesky factor, warm-started from the previous frame's vectors (two
 //! iterations, Rayleigh-Ritz, residual check). The full symmetric eigendecomposition runs on
 //! the first frame, after [`Observability::invalidate`] (a new occlusion pattern), when the fast
-//! path does not converge, and whenever some direction is unobserved (to span all of them).
+//! path does not converge, and whenever some direction is unobserved (to span all of them); it
+//! runs at once after an analysis that found [`N_SINGULAR`] or more directions unobserved or
+//! damped (then the fast path, which spans that many, could not do).
 //! Unknowns that no visible marker moves (an exactly zero row of JᵀJ) are split off first and
 //! reported unobserved along their own axes, so a lower-body recording (no trunk marker) keeps
 //! the fast path. The rank counts singular values above `rank_tolerance · √trace(JᵀJ)` (√trace is within a
@@ -23,11 +25,17 @@
 //! tapered so that well observed directions keep none. They span [`Observability::damping`]. With
 //! noise-free markers λ ≈ 0 and no direction is damped. Allocation-free (fixed-size nalgebra
 //! matrices).
+//!
+//! JᵀJ changes smoothly with the posture and not at all with the pelvis translation (every
+//! marker and joint axis moves with it), so an analysis stays valid on the next frames that use
+//! the same markers while the angles have moved by less than [`KEEP_ANGLE_RAD`] since it:
+//! [`Kept`] holds it for up to [`KEEP_USES`] uses.
 
 use nalgebra::{Matrix4, SMatrix, SymmetricEigen, Vector4};
 
-use bip_model::NQ;
+use bip_model::{DIMS_START, NQ, Q, is_angle};
 
+use crate::angles::difference;
 use crate::config::SolverConfig;
 use crate::report::N_SINGULAR;
 
@@ -64,6 +72,10 @@ pub struct Observability {
     /// reported ones and a guard vector, so the third converges at the rate λ3/λ5.
     basis: SMatrix<f64, NQ, BLOCK>,
     basis_valid: bool,
+    /// The last analysis found as many unobserved and damped directions as the fast path
+    /// reports, or more: the next takes the full path at once (the fast path would only find
+    /// that out).
+    many_weak: bool,
 }
 
 /// Vectors of the block inverse iteration (the reported ones plus a guard).
@@ -74,6 +86,92 @@ const FAST_ITERATIONS: usize = 4;
 const FAST_RESIDUAL: f64 = 1e-3;
 /// Directions with a singular value below this many damping scales λ are damped.
 pub const DAMPING_RANGE: f64 = 3.0;
+
+/// Largest change of an angle since a kept analysis [rad], of a body dimension [m], and the
+/// uses of a kept analysis before a new one.
+pub const KEEP_ANGLE_RAD: f64 = 0.087;
+pub const KEEP_DIMS_M: f64 = 1e-3;
+pub const KEEP_USES: u32 = 8;
+
+/// The last analysis and what it was made for (posture, used markers, unknowns, damping
+/// scale), to be used again while those do not change and the angles move little.
+#[derive(Clone, Debug)]
+pub struct Kept {
+    analysis: Option<Analysis>,
+    q: Q,
+    visible: Vec<bool>,
+    free: [bool; NQ],
+    lambda: f64,
+    uses: u32,
+}
+
+impl Kept {
+    /// For a marker set of `n` markers.
+    pub fn new(n: usize) -> Self {
+        Kept {
+            analysis: None,
+            q: [0.0; NQ],
+            visible: vec![false; n],
+            free: [false; NQ],
+            lambda: 0.0,
+            uses: 0,
+        }
+    }
+
+    /// Drops the kept analysis.
+    pub fn forget(&mut self) {
+        self.analysis = None;
+    }
+
+    /// Keeps `analysis`, made at `q` with markers `visible`, unknowns `free` and damping scale
+    /// `lambda`.
+    pub fn keep(
+        &mut self,
+        analysis: Analysis,
+        q: &Q,
+        visible: &[bool],
+        free: &[bool; NQ],
+        lambda: f64,
+    ) {
+        self.analysis = Some(analysis);
+        self.q = *q;
+        self.visible.copy_from_slice(visible);
+        self.free = *free;
+        self.lambda = lambda;
+        self.uses = 0;
+    }
+
+    /// The kept analysis if it holds at `q` with these markers, unknowns and damping scale
+    /// (counted as a use).
+    pub fn get(
+        &mut self,
+        q: &Q,
+        visible: &[bool],
+        free: &[bool; NQ],
+        lambda: f64,
+    ) -> Option<Analysis> {
+        let a = self.analysis?;
+        let d = difference(q, &self.q);
+        // The pelvis translation (the lengths before the dimensions) does not enter JᵀJ.
+        let near = (0..NQ).all(|i| {
+            if is_angle(i) {
+                d[i].abs() <= KEEP_ANGLE_RAD
+            } else {
+                i < DIMS_START || d[i].abs() <= KEEP_DIMS_M
+            }
+        });
+        if !near
+            || self.uses >= KEEP_USES
+            || self.lambda != lambda
+            || self.free != *free
+            || self.visible[..] != visible[..]
+        {
+            return None;
+        }
+        self.uses += 1;
+        Some(a)
+    }
+}
 
 /// Damping weight of a direction of singular value `sigma` at damping scale `lambda`:
 /// λ²·(1/(1+x²) − c)/(1 − c), x = σ/λ, c = 1/(1 + DAMPING_RANGE²); zero beyond the range.
@@ -102,6 +200,7 @@ impl Observability {
             null_basis: SMatrix::zeros(),
             basis: SMatrix::zeros(),
             basis_valid: false,
+            many_weak: false,
         }
     }
 
@@ -156,6 +255,7 @@ impl Observability {
             observed[i] &= !structural[i];
         }
         let mut out = self.analyse_observed(jtj, &observed, cfg, lambda);
+        self.many_weak = (out.null_directions + out.damped_directions) as usize >= N_SINGULAR;
         if structural.contains(&true) && jtj.iter().all(|v| v.is_finite()) {
             self.add_structural(&structural, &mut out);
         }
@@ -226,7 +326,8 @@ impl Observability {
         let rank_floor = cfg.rank_tolerance * trace.max(0.0).sqrt();
         let null_floor = cfg.observability_threshold.max(rank_floor);
         let damped_floor = DAMPING_RANGE * lambda.max(0.0);
-        if let Some(smallest) = self.fast_smallest(trace)
+        if !self.many_weak
+            && let Some(smallest) = self.fast_smallest(trace)
             && smallest[0] >= null_floor * null_floor
         {
             for (s, l) in out.smallest_singular.iter_mut().zip(smallest) {
@@ -428,6 +529,43 @@ mod tests {
             // After the first (full) analysis the warm start holds: the fast path.
             assert!(obs.basis_valid);
         }
+    }
+
+    #[test]
+    fn a_kept_analysis_holds_while_markers_and_angles_stay() {
+        let a = Analysis {
+            rank: 20,
+            ..Analysis::default()
+        };
+        let (visible, free) = ([true, false, true], [true; NQ]);
+        let mut kept = Kept::new(3);
+        let q = [0.1; NQ];
+        assert_eq!(kept.get(&q, &visible, &free, 0.0), None);
+        kept.keep(a, &q, &visible, &free, 0.0);
+        // The pelvis translation does not matter, a small turn of a joint does not either.
+        let mut moved = q;
+        moved[15] += 0.5;
+        moved[3] += 0.5 * KEEP_ANGLE_RAD;
+        assert_eq!(kept.get(&moved, &visible, &free, 0.0), Some(a));
+        moved[3] += KEEP_ANGLE_RAD;
+        assert_eq!(
+            kept.get(&moved, &visible, &free, 0.0),
+            None,
+            "a joint moved"
+        );
+        let mut dims = q;
+        dims[DIMS_START] += 2.0 * KEEP_DIMS_M;
+        assert_eq!(kept.get(&dims, &visible, &free, 0.0), None, "a dimension");
+        assert_eq!(kept.get(&q, &[true; 3], &free, 0.0), None, "other markers");
+        assert_eq!(kept.get(&q, &visible, &free, 1e-3), None, "other damping");
+        // Bounded uses (one already made above).
+        for _ in 1..KEEP_USES {
+            assert_eq!(kept.get(&q, &visible, &free, 0.0), Some(a));
+        }
+        assert_eq!(kept.get(&q, &visible, &free, 0.0), None, "used up");
+        kept.keep(a, &q, &visible, &free, 0.0);
+        kept.forget();
+        assert_eq!(kept.get(&q, &visible, &free, 0.0), None, "forgotten");
     }
 
     #[test]

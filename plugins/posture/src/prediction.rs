@@ -121,6 +121,14 @@ impl Predictor {
         self.has_velocity = false;
     }
 
+    /// Records `q` at `t` as a new start, at rest: a restart found it away from the
+    /// trajectory so far (another minimum of the fit), and the jump to it is not a velocity.
+    pub fn restart(&mut self, t: f64, q: &Q) {
+        *self = Self::default();
+        self.last = Some((t, *q));
+        self.decayed_to = t;
+    }
+
     /// Replaces the body dimensions of the stored posture (after a calibration).
     pub fn set_dims(&mut self, dims: &[f64; 4]) {
         if let Some((_, q)) = &mut self.last {
@@ -151,6 +159,11 @@ mod tests {
         let step = next[3] - out[3];
         assert!(step > 0.0 && step < 0.01 * (-0.2f64).exp() + 1e-12);
         assert_eq!(p.predict(1.0, 0.5, &mut next), Start::Cold);
+        // A restart: predicted at rest from there.
+        q[3] = 0.5;
+        p.restart(1.0, &q);
+        assert_eq!(p.predict(1.01, 0.5, &mut next), Start::Warm);
+        assert_eq!(next, q);
     }
 
     #[test]

@@ -40,8 +40,14 @@
 //! residual within the threshold and their RMS within half of it is kept
 //! (`BOUND_BLOCKED`: the subject goes beyond BIP's range). A warm solve that still does not fit (not converged, or a
 //! residual above the threshold) is tried once more from the rigidly aligned standing posture
-//! and the better fit kept (`RESTARTED`); a frame that fits neither way is flagged and does not
-//! become the state the next frame is predicted from. The residual of each marker of the last
+//! and the better fit kept (`RESTARTED`; the next frame is predicted at rest from it, the jump
+//! to it being no velocity); a frame that fits neither way is flagged and does not become the
+//! state the next frame is predicted from. The restart runs in workspaces of its own, so a
+//! futile one leaves the warm fit in place; after one, the next frames whose warm fit is alike
+//! skip it (up to [`FUTILE_RESTART_FRAMES`]), and a frame held mostly by the prior
+//! ([`FEW_MARKER_NULL`] unobserved directions) whose markers fit is neither restarted nor run
+//! for more than [`FEW_MARKER_ITERATIONS`] iterations. The analysis of a fit is the one made
+//! at its start or on an earlier frame while it holds ([`crate::observability::Kept`]). The residual of each marker of the last
 //! frame is kept ([`Solver::marker_residuals`]). After the warm-up, `solve` allocates nothing.
 
 use std::sync::Arc;
@@ -61,7 +67,7 @@ use crate::cold_start::align_pelvis;
 use crate::config::{DimensionMode, SolverConfig, SolverError};
 use crate::gauss_newton::{GaussNewton, Observations, Outcome, Prior, Settings};
 use crate::history::History;
-use crate::observability::{Analysis, Observability};
+use crate::observability::{Analysis, Kept, Observability};
 use crate::prediction::{Predictor, Start};
 use crate::report::{Posture, PostureFlags, SolveReport};
 
@@ -74,6 +80,45 @@ pub const NOISE_TIME_S: f64 = 0.5;
 /// the origin to the last bit in all three coordinates.
 pub fn is_measured(p: &Point3<f64>) -> bool {
     p.coords.iter().all(|v| v.is_finite()) && p.coords != nalgebra::Vector3::zeros()
+}
+
+/// Frames on which a restart is skipped after one that found no better fit, before the next
+/// is tried (see [`Solver::solve`]).
+pub const FUTILE_RESTART_FRAMES: u32 = 10;
+/// A warm fit is "like" the one whose restart was futile when its residual RMS is within this
+/// factor of it.
+const FUTILE_RESTART_RMS: f64 = 1.1;
+
+/// A frame with this many unobserved directions or more is mostly held by the prior: its fit
+/// runs at most [`FEW_MARKER_ITERATIONS`] iterations, and it is not restarted when its markers
+/// are fitted (`Solver::markers_fitted`: only the prior's slow directions keep it from
+/// converging: a cold start has the same prior and no better fit of the markers to find).
+pub const FEW_MARKER_NULL: u32 = 8;
+pub const FEW_MARKER_ITERATIONS: usize = 6;
+
+/// The state a restart works in: swapped with the solver's own while it runs, so that a
+/// restart that does not fit better leaves the warm fit's linearisation, analysis and prior in
+/// place (no third solve to restore them).
+#[derive(Clone, Debug)]
+struct RestartState {
+    gn: Box<GaussNewton>,
+    observability: Box<Observability>,
+    kept: Kept,
+    prior: SMatrix<f64, NQ, NQ>,
+    prior_directions: u32,
+    damped_directions: u32,
+    target: Q,
+    target_of: Option<Q>,
+    matched: bool,
+}
+
+/// A restart that fitted no better than the warm fit: its warm residual RMS, whether that fit
+/// had converged, and the frames it has been skipped on since.
+#[derive(Clone, Copy, Debug)]
+struct FutileRestart {
+    rms: f64,
+    converged: bool,
+    skipped: u32,
 }
 
 /// Where the body dimensions stand.
@@ -113,10 +158,13 @@ pub struct Solver {
     dropped: Vec<bool>,
     /// Markers of this frame kept dropped from the last one (until they fit again).
     carried: Vec<bool>,
-    gn: GaussNewton,
+    /// Boxed, as the analysis below: a restart swaps them with its own.
+    gn: Box<GaussNewton>,
     /// Model workspace of the cold-start alignment.
     cold_data: Data,
-    observability: Observability,
+    observability: Box<Observability>,
+    /// The last analysis, used again on the next frames while it holds.
+    kept: Kept,
     /// Prior weight matrix (held weight × projector onto the unobserved directions, plus the
     /// damping of the weakly observed ones) and the number of unobserved directions.
     prior: SMatrix<f64, NQ, NQ>,
@@ -146,6 +194,11 @@ pub struct Solver {
     job: Option<CalibrationJob>,
     /// A calibration was applied: the next report to pass the calibration step says so.
     announce_calibration: bool,
+    /// Workspaces of a restart.
+    restart: Box<RestartState>,
+    /// The last restart found no better fit (cleared by a frame that fits, a cold start or a
+    /// new occlusion pattern).
+    futile: Option<FutileRestart>,
 }
 
 impl Solver {
@@ -191,7 +244,19 @@ impl Solver {
         Ok(Solver {
             history: History::new(cfg.history_s, cfg.history_step_s, angles),
             matched: false,
-            gn: GaussNewton::new(&model, n),
+            gn: Box::new(GaussNewton::new(&model, n)),
+            restart: Box::new(RestartState {
+                gn: Box::new(GaussNewton::new(&model, n)),
+                observability: Box::new(Observability::new()),
+                kept: Kept::new(n),
+                prior: SMatrix::zeros(),
+                prior_directions: 0,
+                damped_directions: 0,
+                target: [0.0; NQ],
+                target_of: None,
+                matched: false,
+            }),
+            futile: None,
             cold_data: model.new_data(),
             points: set.points().to_vec(),
             model,
@@ -208,7 +273,8 @@ impl Solver {
             residuals: vec![f64::NAN; n],
             dropped: vec![false; n],
             carried: vec![false; n],
-            observability: Observability::new(),
+            observability: Box::new(Observability::new()),
+            kept: Kept::new(n),
             prior: SMatrix::zeros(),
             prior_directions: 0,
             damped_directions: 0,
@@ -307,6 +373,8 @@ impl Solver {
         self.history.clear();
         self.last_visible.fill(false);
         self.dropped.fill(false);
+        self.futile = None;
+        self.kept.forget();
     }
 
     /// Solves the posture of one frame. Never fails and never returns NaN: problems are in
@@ -383,6 +451,7 @@ impl Solver {
             }
         }
         if cold || self.visible != self.last_visible {
+            self.futile = None;
             self.analyse_at(&pred, &free, lambda);
         }
         let mut q = pred;
@@ -428,19 +497,20 @@ impl Solver {
         if outliers > 0 {
             flags.insert(PostureFlags::OUTLIERS_DROPPED);
         }
-        if !cold
-            && outcome.bound_blocked
-            && outcome.residual_max_m <= self.cfg.outlier_threshold_m
-            && outcome.residual_rms_m <= 0.5 * self.cfg.outlier_threshold_m
-        {
+        if !cold && outcome.bound_blocked && self.markers_fitted(&outcome) {
             // Warm, fitted (every residual within the outlier threshold, their RMS within half
             // of it), and a joint limit stops the fit: the subject goes beyond BIP's range (a
             // human knee or ankle past the robot's), not a wrong minimum (those come from cold
             // starts). Kept, and flagged BOUND_BLOCKED.
             outcome.converged = true;
         }
-        if !cold && !self.fits(&outcome) {
-            // Try once from scratch: standing, placed rigidly onto the markers.
+        if !cold
+            && !self.fits(&outcome)
+            && (analysis.null_directions < FEW_MARKER_NULL || !self.markers_fitted(&outcome))
+            && !self.skip_restart(&outcome)
+        {
+            // Try once from scratch: standing, placed rigidly onto the markers, in the restart
+            // workspaces (the warm fit's stay as they are).
             let mut restart = with_dims(&standing(), self.dims_value);
             align_pelvis(
                 &self.model,
@@ -450,10 +520,12 @@ impl Solver {
                 &self.visible,
                 &mut restart,
             );
+            self.swap_restart_state();
             let mut q2 = restart;
-            let (o2, a2) = self.solve_visible(&restart, &free, true, lambda, &mut q2);
+            let (o2, a2) = self.solve_visible(&restart, &free, lambda, &mut q2);
             if self.fits(&o2) || o2.residual_rms_m < outcome.residual_rms_m {
                 flags.insert(PostureFlags::RESTARTED);
+                self.futile = None;
                 outcome = Outcome {
                     iterations: outcome.iterations + o2.iterations,
                     ..o2
@@ -461,18 +533,29 @@ impl Solver {
                 analysis = a2;
                 q = q2;
             } else {
-                // Back to the warm solution: its prior and linearisation.
-                let mut q1 = pred;
-                (outcome, analysis) = self.solve_visible(&pred, &free, true, lambda, &mut q1);
-                q = q1;
+                // Back to the warm solution, its prior and linearisation; the next frames whose
+                // warm fit is like this one skip the restart for a while.
+                self.swap_restart_state();
+                outcome.iterations += o2.iterations;
+                self.futile = Some(FutileRestart {
+                    rms: outcome.residual_rms_m,
+                    converged: outcome.converged,
+                    skipped: 0,
+                });
             }
+        }
+        if self.fits(&outcome) {
+            self.futile = None;
         }
         self.store_residuals();
         let good = self.fits(&outcome);
 
         self.fill_flags(&outcome, &analysis, &mut flags);
         let unobserved = (self.prior_directions > 0).then_some(self.observability.projector());
-        if good || cold {
+        if good && flags.contains(PostureFlags::RESTARTED) {
+            // Not a continuation of the motion so far: the next frame starts from here.
+            self.predictor.restart(frame.time, &q);
+        } else if good || cold {
             self.predictor
                 .update(frame.time, &q, unobserved, self.cfg.velocity_decay_s);
         } else {
@@ -511,25 +594,55 @@ impl Solver {
     }
 
     /// Fits `q` (from its value, on `pred`'s prior target) to the visible markers: the
-    /// observability analysis and prior before (when `reanalyse`: a cold start, a restart or a
-    /// new occlusion pattern can change what is observed) and after ([`Solver::settle`]).
+    /// observability analysis and prior before (a restart can change what is observed) and
+    /// after ([`Solver::settle`]).
     fn solve_visible(
         &mut self,
         pred: &Q,
         free: &[bool; NQ],
-        reanalyse: bool,
         lambda: f64,
         q: &mut Q,
     ) -> (Outcome, Analysis) {
         let start = *q;
-        if reanalyse {
-            self.analyse_at(&start, free, lambda);
-        }
+        self.analyse_at(&start, free, lambda);
         let outcome = self.fit(pred, free, q);
         self.settle(pred, free, lambda, &start, q, outcome)
     }
 
-    /// The observability analysis at `q`, from scratch, and its prior.
+    /// Whether the restart of a warm fit that does not fit (`warm`) is skipped: the last
+    /// restart, on a frame with the same markers, found no better fit, its warm fit was like
+    /// this one (same convergence, a residual RMS within [`FUTILE_RESTART_RMS`]), and fewer than
+    /// [`FUTILE_RESTART_FRAMES`] frames have skipped it since. The frame keeps the warm fit and
+    /// stays unfitted (not a state to predict from), as after a futile restart.
+    fn skip_restart(&mut self, warm: &Outcome) -> bool {
+        let Some(f) = &mut self.futile else {
+            return false;
+        };
+        let like = f.converged == warm.converged
+            && warm.residual_rms_m <= FUTILE_RESTART_RMS * f.rms
+            && f.skipped < FUTILE_RESTART_FRAMES;
+        if like {
+            f.skipped += 1;
+        }
+        like
+    }
+
+    /// Swaps the solver's fit workspaces, analysis and prior with the restart's.
+    fn swap_restart_state(&mut self) {
+        let r = &mut *self.restart;
+        std::mem::swap(&mut self.gn, &mut r.gn);
+        std::mem::swap(&mut self.observability, &mut r.observability);
+        std::mem::swap(&mut self.kept, &mut r.kept);
+        std::mem::swap(&mut self.prior, &mut r.prior);
+        std::mem::swap(&mut self.prior_directions, &mut r.prior_directions);
+        std::mem::swap(&mut self.damped_directions, &mut r.damped_directions);
+        std::mem::swap(&mut self.target, &mut r.target);
+        std::mem::swap(&mut self.target_of, &mut r.target_of);
+        std::mem::swap(&mut self.matched, &mut r.matched);
+    }
+
+    /// The observability analysis at `q`, from scratch, and its prior; kept, so that a fit
+    /// that ends near `q` uses it again ([`Solver::analysis_of`]).
     fn analyse_at(&mut self, q: &Q, free: &[bool; NQ], lambda: f64) {
         self.observability.invalidate();
         let obs = Observations {
@@ -540,6 +653,7 @@ impl Solver {
         };
         let normal = self.gn.normal_matrix_at(&self.model, q, &obs, free);
         let a = self.observability.analyse(normal, free, &self.cfg, lambda);
+        self.kept.keep(a, q, &self.visible, free, lambda);
         self.set_prior(&a, lambda);
     }
 
@@ -556,21 +670,37 @@ impl Solver {
         mut outcome: Outcome,
     ) -> (Outcome, Analysis) {
         self.last_visible.copy_from_slice(&self.visible);
-        let mut analysis =
-            self.observability
-                .analyse(self.gn.normal_matrix(), free, &self.cfg, lambda);
+        let mut analysis = self.analysis_of(q, free, lambda);
         if analysis.null_directions != self.prior_directions {
             self.set_prior(&analysis, lambda);
             let first = outcome.iterations;
             *q = *start;
             outcome = self.fit(pred, free, q);
             outcome.iterations += first;
-            analysis = self
-                .observability
-                .analyse(self.gn.normal_matrix(), free, &self.cfg, lambda);
+            analysis = self.analysis_of(q, free, lambda);
         }
         self.set_prior(&analysis, lambda);
         (outcome, analysis)
+    }
+
+    /// The observability analysis of the last fit (at `q`): the kept one while it holds, else
+    /// a new one on the fit's normal matrix, kept.
+    fn analysis_of(&mut self, q: &Q, free: &[bool; NQ], lambda: f64) -> Analysis {
+        if let Some(a) = self.kept.get(q, &self.visible, free, lambda) {
+            return a;
+        }
+        let a = self
+            .observability
+            .analyse(self.gn.normal_matrix(), free, &self.cfg, lambda);
+        self.kept.keep(a, q, &self.visible, free, lambda);
+        a
+    }
+
+    /// Whether a solve fits its markers, converged or not: every residual within the outlier
+    /// threshold and their RMS within half of it.
+    fn markers_fitted(&self, o: &Outcome) -> bool {
+        o.residual_max_m <= self.cfg.outlier_threshold_m
+            && o.residual_rms_m <= 0.5 * self.cfg.outlier_threshold_m
     }
 
     /// Whether a solve fits: converged, every residual within the outlier threshold.
@@ -775,7 +905,11 @@ impl Solver {
         let settings = Settings {
             free,
             bounds: &self.bounds,
-            max_iterations: self.cfg.max_iterations,
+            max_iterations: if self.prior_directions >= FEW_MARKER_NULL {
+                self.cfg.max_iterations.min(FEW_MARKER_ITERATIONS)
+            } else {
+                self.cfg.max_iterations
+            },
             tolerance_m: self.cfg.tolerance_m,
             step_tolerance: self.cfg.step_tolerance,
             decrease_tolerance: self.cfg.decrease_tolerance,
