@@ -106,6 +106,14 @@ pub struct Fed {
     ground_y: Option<f64>,
 }
 
+/// The thread simulates on the ground at height `ground_y` (`None`: under the first posture).
+fn stand_on(sim: &Simulator, ground_y: Option<f64>) {
+    sim.worker.configure(SimConfig {
+        ground_y,
+        ..sim.worker.status().config
+    });
+}
+
 /// The thread's settings: the user's, on the ground of the session.
 fn sim_config(settings: &DynamicsSettings, fed: &Fed) -> SimConfig {
     SimConfig {
@@ -161,11 +169,7 @@ fn feed_postures(
         if let Err(e) = sim.use_feed(feed) {
             fed.note = Some(format!("the simulation thread could not restart: {e}"));
         }
-        let config = SimConfig {
-            ground_y: None,
-            ..sim.worker.status().config
-        };
-        sim.worker.configure(config);
+        stand_on(&sim, None);
     }
     if !sim.enabled {
         return;
@@ -236,11 +240,7 @@ fn feed_recording(
         fed.pending = match filtered_postures(store, sim.model()) {
             Ok((postures, ground)) => {
                 fed.ground_y = ground;
-                let config = SimConfig {
-                    ground_y: ground,
-                    ..sim.worker.status().config
-                };
-                sim.worker.configure(config);
+                stand_on(sim, ground);
                 postures
             }
             Err(e) => {
@@ -287,10 +287,12 @@ fn raw_postures(store: &FrameStore) -> Vec<(f64, Q)> {
     out
 }
 
+/// A recording's postures as the simulation takes them, and the height of their ground.
+type Filtered = (Vec<(f64, Q, bool)>, Option<f64>);
+
 /// [`raw_postures`] low-passed zero-phase, each marked when it starts a segment after a gap
 /// ([`bip_dynamics::series::Motion::segment_starts`], the first excepted): the simulation starts
 /// over there, as `bipmirror simulate` does; and the ground they stand on ([`Ground::estimate`]).
-type Filtered = (Vec<(f64, Q, bool)>, Option<f64>);
 fn filtered_postures(store: &FrameStore, model: &Model) -> Result<Filtered, SeriesError> {
     let motion = PostureSeries::from_rows(raw_postures(store))?.motion(DEFAULT_CUTOFF_HZ)?;
     let ground = Ground::estimate(model, &motion).ok().map(|g| g.height_m);
