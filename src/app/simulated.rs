@@ -8,11 +8,12 @@ use super::session::{Displayed, SessionSystems};
 use crate::pipeline::simulation::Continuity;
 pub use crate::pipeline::simulation::{DynamicsSettings, GainsPreset};
 use bevy::prelude::*;
+use bip_dynamics::floor::{Tracked, TrackedError, motion_to_track};
 use bip_dynamics::ground::Ground;
 use bip_dynamics::plugin::{
     DynamicsPlugin, DynamicsSystems, ReferencePosture, SimulatedState, SimulationTarget, Simulator,
 };
-use bip_dynamics::series::{DEFAULT_CUTOFF_HZ, PostureSeries, SeriesError};
+use bip_dynamics::series::{DEFAULT_CUTOFF_HZ, PostureSeries};
 use bip_dynamics::sim::SimConfig;
 use bip_dynamics::worker::{Feed, PostureGate};
 use bip_model::plugin::{Robot, spawn_robot};
@@ -103,23 +104,18 @@ pub struct Fed {
     pub note: Option<String>,
     /// A recording's ground (the height of its stance soles, as `bipmirror simulate` finds it),
     /// once solved; `None`: the first posture's lowest sole corner.
-    ground_y: Option<f64>,
+    ground: Option<Ground>,
 }
 
-/// The thread simulates on the ground at height `ground_y` (`None`: under the first posture).
-fn stand_on(sim: &Simulator, ground_y: Option<f64>) {
-    sim.worker.configure(SimConfig {
-        ground_y,
-        ..sim.worker.status().config
-    });
+/// The thread simulates on `ground` (`None`: under the first posture).
+fn stand_on(sim: &Simulator, ground: Option<&Ground>) {
+    sim.worker
+        .configure(sim.worker.status().config.standing_on(ground));
 }
 
 /// The thread's settings: the user's, on the ground of the session.
 fn sim_config(settings: &DynamicsSettings, fed: &Fed) -> SimConfig {
-    SimConfig {
-        ground_y: fed.ground_y,
-        ..settings.sim_config()
-    }
+    settings.sim_config().standing_on(fed.ground.as_ref())
 }
 
 fn apply_settings(
@@ -239,8 +235,8 @@ fn feed_recording(
         fed.postures = n;
         fed.pending = match filtered_postures(store, sim.model()) {
             Ok((postures, ground)) => {
-                fed.ground_y = ground;
-                stand_on(sim, ground);
+                stand_on(sim, Some(&ground));
+                fed.ground = Some(ground);
                 postures
             }
             Err(e) => {
@@ -287,15 +283,16 @@ fn raw_postures(store: &FrameStore) -> Vec<(f64, Q)> {
     out
 }
 
-/// A recording's postures as the simulation takes them, and the height of their ground.
-type Filtered = (Vec<(f64, Q, bool)>, Option<f64>);
+/// A recording's postures as the simulation takes them, and their ground.
+type Filtered = (Vec<(f64, Q, bool)>, Ground);
 
-/// [`raw_postures`] low-passed zero-phase, each marked when it starts a segment after a gap
+/// [`raw_postures`] as `bipmirror simulate` tracks them ([`motion_to_track`]: feet out of the
+/// floor, low-passed zero-phase), each marked when it starts a segment after a gap
 /// ([`bip_dynamics::series::Motion::segment_starts`], the first excepted): the simulation starts
-/// over there, as `bipmirror simulate` does; and the ground they stand on ([`Ground::estimate`]).
-fn filtered_postures(store: &FrameStore, model: &Model) -> Result<Filtered, SeriesError> {
-    let motion = PostureSeries::from_rows(raw_postures(store))?.motion(DEFAULT_CUTOFF_HZ)?;
-    let ground = Ground::estimate(model, &motion).ok().map(|g| g.height_m);
+/// over there; and the ground they stand on.
+fn filtered_postures(store: &FrameStore, model: &Model) -> Result<Filtered, TrackedError> {
+    let series = PostureSeries::from_rows(raw_postures(store))?;
+    let Tracked { motion, ground, .. } = motion_to_track(model, &series, DEFAULT_CUTOFF_HZ, true)?;
     let mut starts = motion.segment_starts.iter().skip(1).peekable();
     let postures = motion
         .time

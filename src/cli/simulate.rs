@@ -8,7 +8,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use bip_dynamics::ground::Ground;
+use bip_dynamics::floor::{FloorFix, Tracked, motion_to_track};
 use bip_dynamics::series::DEFAULT_CUTOFF_HZ;
 use bip_dynamics::sim::{
     Assist, AssistGains, EventKind, Reference, RunMetrics, RunSummary, SimConfig, SimState,
@@ -67,6 +67,10 @@ pub struct SimulateArgs {
     /// A snapshot of the physics every N steps (0: none), as the window's timeline would keep.
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub snapshot_every: usize,
+    /// Track the postures as given: without turning each foot about its ankle out of the floor
+    /// (BIP's flat foot cannot roll on a heel as a person does; `docs/dynamics.md`).
+    #[arg(long)]
+    pub feet_as_given: bool,
     /// Directory for a markdown report with PNG plots.
     #[arg(long, value_name = "DIR")]
     pub report: Option<PathBuf>,
@@ -93,12 +97,27 @@ struct Run {
 pub fn run(a: SimulateArgs) -> CliResult {
     let input = a.input.display().to_string();
     let series = super::dynamics::load_postures(&a.input)?;
-    let mut motion = series
-        .motion(a.cutoff)
-        .map_err(|e| format!("{input}: {e}"))?;
-    // A treadmill trial is simulated on still ground, in the belt's frame (same forces).
     let model = Model::bip2000();
-    let ground = Ground::estimate(&model, &motion).map_err(|e| format!("{input}: {e}"))?;
+    let Tracked {
+        mut motion,
+        ground,
+        fix,
+        refix,
+    } = motion_to_track(&model, &series, a.cutoff, !a.feet_as_given)
+        .map_err(|e| format!("{input}: {e}"))?;
+    if fix.rows + refix.rows > 0 && !a.json {
+        eprintln!(
+            "{input}: feet turned out of the floor on {} frames, ankles by {:.1}° at most, {:.1}° RMS (deepest corner {:.0} → {:.0} mm); after the low-pass on {} frames, by {:.1}° at most",
+            fix.rows,
+            fix.max_deg,
+            fix.rms_deg,
+            fix.depth_before_m * 1e3,
+            fix.depth_after_m * 1e3,
+            refix.rows,
+            refix.max_deg,
+        );
+    }
+    // A treadmill trial is simulated on still ground, in the belt's frame (same forces).
     if ground.is_moving() {
         let [vx, vz] = ground.velocity_m_s;
         eprintln!(
@@ -127,16 +146,16 @@ pub fn run(a: SimulateArgs) -> CliResult {
         substeps: a.substeps,
         pgs_iterations: a.pgs_iterations,
         snapshot_every: a.snapshot_every,
-        ground_y: Some(ground.height_m),
         ..SimConfig::default()
-    };
+    }
+    .standing_on(Some(&ground));
     let sim = Simulation::new(model, reference, config)?;
     let run = simulate(sim, !a.json)?;
     if let Some(path) = &a.output {
         std::fs::write(path, csv_text(&run.rows))
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
-    let json = figures(&run, &config);
+    let json = figures(&run, &config, [&fix, &refix]);
     if let Some(dir) = &a.report {
         write_report(dir, &input, &run, &json)?;
     }
@@ -297,7 +316,9 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// The `--json` figures (keys as in issue 9).
-fn figures(run: &Run, config: &SimConfig) -> serde_json::Value {
+/// The `--json` figures; `turned`: the feet's turns out of the floor before and after the
+/// low-pass ([`motion_to_track`]).
+fn figures(run: &Run, config: &SimConfig, turned: [&FloorFix; 2]) -> serde_json::Value {
     let s = &run.summary;
     let duration = match (run.rows.first(), run.rows.last()) {
         (Some(a), Some(b)) => b.time - a.time,
@@ -322,6 +343,7 @@ fn figures(run: &Run, config: &SimConfig) -> serde_json::Value {
         "assist": match config.assist { Assist::Residual => "residual", Assist::None => "none" },
         "fell_at_s": run.fell_at,
         "restarts_after_gaps": run.restarts,
+        "feet_turned": { "postures": turned[0], "low_passed": turned[1] },
         "tracking": {
             "joint_rms_deg": s.joint_rms_deg,
             "joint_max_deg": s.joint_max_deg,

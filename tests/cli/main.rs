@@ -198,6 +198,54 @@ fn simulate_stands_on_the_floor_of_the_trial() {
     assert!(pelvis < 0.008, "the pelvis was {pelvis} m off: {j}");
 }
 
+/// walking2.c3d mapped on BIP strikes the floor with BIP's heel corners (12 cm behind the ankle,
+/// where a person's heel rolls under it) up to 2 cm deep: tracked as given, the simulated leg
+/// stays that much too long at each heel strike and the pelvis is pushed up. With the feet turned
+/// about the ankles out of the floor (the default) the pelvis follows far closer.
+#[test]
+fn simulate_turns_the_feet_of_a_real_trial_out_of_the_floor() {
+    let Some(data) = bip_testkit::shared_data() else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("temp dir");
+    let postures = dir.path().join("w2.csv");
+    let postures = postures.to_str().expect("UTF-8");
+    let trial = data.join("walking/opensim-core-c3d/walking2.c3d");
+    let out = bipmirror(&["solve", trial.to_str().expect("UTF-8"), "-o", postures]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let figures = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["simulate", postures, "--json", "--snapshot-every", "0"];
+        args.extend_from_slice(extra);
+        let out = bipmirror(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).expect("JSON figures")
+    };
+    let turned = figures(&[]);
+    let as_given = figures(&["--feet-as-given"]);
+    let pelvis = |j: &serde_json::Value| j["tracking"]["pelvis_rms_m"].as_f64().expect("RMS");
+    let (p, p0) = (pelvis(&turned), pelvis(&as_given));
+    assert!(turned["fell_at_s"].is_null(), "{turned}");
+    assert!(p < 0.75 * p0, "pelvis {p} m turned, {p0} m as given");
+    let joint = turned["tracking"]["joint_rms_deg"].as_f64().expect("RMS");
+    assert!(joint < 2.0, "joints {joint}°");
+    let fix = &turned["feet_turned"]["postures"];
+    let deep = |k: &str| fix[k].as_f64().expect("depth");
+    assert!(fix["rows"].as_u64().expect("rows") > 100, "{fix}");
+    assert!(
+        deep("depth_after_m") < 0.6 * deep("depth_before_m"),
+        "{fix}"
+    );
+    assert_eq!(as_given["feet_turned"]["postures"]["rows"], 0);
+}
+
 /// Column `name` of an OpenSim `.mot` file.
 fn mot_column(text: &str, name: &str) -> Vec<f64> {
     bip_capture::files::sto::read(text.as_bytes())

@@ -13,6 +13,7 @@
 
 pub mod contact;
 pub mod filter;
+pub mod floor;
 pub mod ground;
 pub mod inverse;
 pub mod nnls;

@@ -25,6 +25,7 @@
 
 use crate::filter::{CausalFilter, FilterError};
 use crate::rnea::NV;
+use crate::sim::reference::TIME_EPS;
 use crate::sim::{Reference, SimConfig, Simulation};
 use crate::track::{SAMPLE_INTERVAL_S, SimTrack, TrackSample};
 use bip_model::{Model, Q};
@@ -423,9 +424,20 @@ impl Runner {
     }
 
     fn caught_up(&self) -> bool {
-        self.sim
-            .as_ref()
-            .is_none_or(|s| s.time() + 0.5 * s.config().dt > self.end(s))
+        self.sim.as_ref().is_none_or(|s| !self.may_step(s))
+    }
+
+    /// Whether the next step's postures are final: its end within [`Self::end`] (a step that
+    /// ended past the last posture would take the reference held there, and a run would depend
+    /// on when the next posture arrived); once finished, as [`Simulation::step_to`] goes, to
+    /// within half a step of the last.
+    fn may_step(&self, sim: &Simulation) -> bool {
+        let (t, dt, end) = (sim.time(), sim.config().dt, self.end(sim));
+        if self.finished {
+            t + 0.5 * dt <= end
+        } else {
+            t + dt <= end + TIME_EPS
+        }
     }
 
     /// How far the simulation may go: the postures' derivatives are final up to the one before
@@ -599,12 +611,9 @@ impl Runner {
         let started = Instant::now();
         let mut steps = 0u32;
         let mut dt = 0.0;
-        while let Some(end) = self.sim.as_ref().map(|s| self.end(s)) {
+        while self.sim.as_ref().is_some_and(|s| self.may_step(s)) {
             let sim = self.sim.as_mut().expect("simulating");
             dt = sim.config().dt;
-            if sim.time() + 0.5 * dt > end {
-                break;
-            }
             let s = sim.step();
             let due = s.event.is_some() || s.time + 0.5 * dt >= self.next_sample;
             if due {

@@ -83,7 +83,14 @@ pub(crate) struct Layout {
 }
 
 impl Layout {
-    pub(crate) fn new(model: &Model, dims: [f64; 4], armature: bool) -> Result<Self, SimError> {
+    /// The robot at body dimensions `dims`; each foot's box moved `sole_heights` (right, left)
+    /// down from the kinematic sole ([`super::SimConfig::sole_heights`]).
+    pub(crate) fn new(
+        model: &Model,
+        dims: [f64; 4],
+        armature: bool,
+        sole_heights: [f64; 2],
+    ) -> Result<Self, SimError> {
         let q0: Q = with_dims(&[0.0; NQ], dims);
         let mut data = model.new_data();
         model.forward_kinematics(&mut data, &q0);
@@ -155,15 +162,18 @@ impl Layout {
             chain
         };
         let boxes = bip_model::feet::foot_boxes(model, &q0).map_err(SimError::Model)?;
-        let feet = boxes.map(|b| {
+        let feet = [0, 1].map(|side| {
+            let b = &boxes[side];
+            // Foot frames: local x points down to the sole.
+            let down = Vector3::x() * sole_heights[side];
             links
                 .iter()
                 .position(|l| l.frame == b.frame)
                 .map(|link| FootSpec {
                     link,
-                    center: b.center,
+                    center: b.center + down,
                     half_extents: b.half_extents,
-                    sole: b.sole_corners(),
+                    sole: b.sole_corners().map(|c| c + down),
                 })
         });
         let [Some(right), Some(left)] = feet else {

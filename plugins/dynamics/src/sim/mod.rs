@@ -64,6 +64,10 @@ use snapshot::PhysicsState;
 /// Largest joint error before the robot counts as fallen [rad] (45°).
 pub const FALL_JOINT_ERROR: f64 = std::f64::consts::FRAC_PI_4;
 
+/// Largest |[`SimConfig::sole_heights`]| accepted [m]: a lab's left/right difference is 1–2 cm,
+/// more is a kinematics gone wrong.
+pub const MAX_SOLE_HEIGHT: f64 = 0.05;
+
 /// Help at the pelvis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Assist {
@@ -100,6 +104,10 @@ pub struct SimConfig {
     /// Height of the ground plane [m] (world Y), the trial's ([`crate::ground::Ground::estimate`]);
     /// `None`: the lowest sole corner of the first posture.
     pub ground_y: Option<f64>,
+    /// Height of the right and left kinematic soles above the ground in stance [m]
+    /// ([`crate::ground::Ground::stance_m`]): each simulated foot's box reaches this much below
+    /// its kinematic sole, so a foot the kinematics holds above (or in) the ground stands on it.
+    pub sole_heights: [f64; 2],
 }
 
 impl Default for SimConfig {
@@ -117,6 +125,20 @@ impl Default for SimConfig {
             snapshot_every: 100,
             restart_on_fall: true,
             ground_y: None,
+            sole_heights: [0.0; 2],
+        }
+    }
+}
+
+impl SimConfig {
+    /// These settings on a trial's ground (its height and its feet's stance heights, from
+    /// [`crate::ground::Ground::estimate`]); `None`: under the first posture, soles as in the
+    /// kinematics.
+    pub fn standing_on(self, ground: Option<&crate::ground::Ground>) -> Self {
+        Self {
+            ground_y: ground.map(|g| g.height_m),
+            sole_heights: ground.map_or([0.0; 2], |g| g.stance_m),
+            ..self
         }
     }
 }
@@ -244,10 +266,22 @@ impl Simulation {
         if config.ground_y.is_some_and(|y| !y.is_finite()) {
             return Err(SimError::Config("the ground height must be finite"));
         }
+        if config
+            .sole_heights
+            .iter()
+            .any(|h| h.abs() > MAX_SOLE_HEIGHT)
+        {
+            return Err(SimError::Config("a sole height is not within ±5 cm"));
+        }
         if config.substeps == 0 || config.pgs_iterations == 0 {
             return Err(SimError::Config("substeps and iterations must be ≥ 1"));
         }
-        let layout = Layout::new(&model, reference.dims(), config.armature)?;
+        let layout = Layout::new(
+            &model,
+            reference.dims(),
+            config.armature,
+            config.sole_heights,
+        )?;
         let integration = Integration {
             dt: config.dt,
             substeps: config.substeps,
@@ -546,7 +580,9 @@ impl Simulation {
     }
 
     /// Joint torques of the reference from our inverse dynamics with the contact forces that
-    /// best explain it ([`crate::contact::ContactSolver`], on the simulation's ground plane).
+    /// best explain it ([`crate::contact::ContactSolver`], on the simulation's ground plane),
+    /// plus what the rotors' armature takes to follow the reference's accelerations (else the PD
+    /// has to supply that torque, by an error).
     fn feedforward(&mut self, now: &RefSample, ff: &mut [f64; NJ]) {
         self.contacts.solve(
             &self.model,
@@ -555,7 +591,9 @@ impl Simulation {
             &now.qdd,
             &mut self.frame_dynamics,
         );
-        ff.copy_from_slice(&self.frame_dynamics.tau[..NJ]);
+        for (i, f) in ff.iter_mut().enumerate() {
+            *f = self.frame_dynamics.tau[i] + self.layout.armature[i] * now.qdd[i];
+        }
     }
 
     fn apply_joint_controls(&mut self, ff: &[f64; NJ], target: &RefSample) {

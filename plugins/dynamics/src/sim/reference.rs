@@ -18,6 +18,9 @@ use bip_model::{DIMS_START, NQ, Q};
 
 use crate::rnea::NV;
 
+/// Times this close [s] are the same time (a step's end against a posture's time).
+pub const TIME_EPS: f64 = 1e-9;
+
 /// A reference posture series is unusable.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ReferenceError {
@@ -298,11 +301,14 @@ impl Reference {
                 qdd,
             }
         };
+        // A step's end time is a sum of steps: it may miss a posture's time by an ulp. Within
+        // `TIME_EPS` of the first or last posture the rates are those of the posture (a live run
+        // at its head then takes the rates a straight run interpolates there), beyond it zero.
         if n == 1 || t <= t0 {
-            return at(0, n > 1 && t == t0);
+            return at(0, n > 1 && t0 - t <= TIME_EPS);
         }
         if t >= t1 {
-            return at(n - 1, t == t1);
+            return at(n - 1, t - t1 <= TIME_EPS);
         }
         let k = self.time.partition_point(|&x| x <= t) - 1;
         if self.cuts.binary_search(&(k + 1)).is_ok() {

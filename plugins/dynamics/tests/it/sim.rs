@@ -50,6 +50,32 @@ fn standing_still_ten_seconds_without_assist() {
     }
 }
 
+/// Kinematic soles 12 mm above the ground (a lab's joint centres placed high): with soles of that
+/// height the robot stands where the kinematics puts it; without, it drops onto the plane.
+#[test]
+fn soles_of_the_stance_height_stand_where_the_kinematics_does() {
+    let reference = Reference::new(vec![0.0, 2.0], vec![standing(); 2]).unwrap();
+    let on = |sole_heights: [f64; 2]| {
+        let config = SimConfig {
+            assist: Assist::None,
+            ground_y: Some(-0.012),
+            sole_heights,
+            ..SimConfig::default()
+        };
+        let (sim, states) = run(reference.clone(), config, 2.0);
+        assert!(sim.events().is_empty(), "{:?}", sim.events());
+        let last = states.last().unwrap();
+        for f in &last.feet {
+            assert!(f.in_contact() && f.cop_inside, "{f:?}");
+        }
+        last.q[16] - standing()[16]
+    };
+    let drop = on([0.012; 2]);
+    assert!(drop.abs() < 2e-3, "the pelvis moved {drop} m");
+    let drop = on([0.0; 2]);
+    assert!(drop < -0.009, "without the soles the pelvis moved {drop} m");
+}
+
 /// Whether `p` lies within `tolerance` [m] of the box of the four sole corners of `foot` (0
 /// right, 1 left) in the foot's frame at posture `q`.
 fn on_sole(model: &Model, q: &Q, foot: usize, p: Point3<f64>, tolerance: f64) -> bool {
