@@ -25,6 +25,7 @@ use nalgebra::{Matrix2, Point3, Vector2};
 
 use crate::contact::{CORNER_TAGS, ContactError};
 use crate::ground::Ground;
+use crate::rnea::NV;
 use crate::series::{Motion, PostureSeries, SeriesError};
 
 /// Largest change of an ankle angle [rad] (30°).
@@ -64,8 +65,9 @@ pub struct FloorFix {
 pub struct Tracked {
     pub motion: Motion,
     pub ground: Ground,
-    /// The turns of the postures before the low-pass, and of the low-passed ones (the filter
-    /// rounds a heel strike a few millimetres back into the floor; rates are kept as filtered).
+    /// The turns of the postures before the low-pass, and those the low-passed ones needed (the
+    /// filter rounds a heel strike a few millimetres back into the floor), which were added to
+    /// the postures before low-passing them again.
     pub fix: FloorFix,
     pub refix: FloorFix,
 }
@@ -81,8 +83,9 @@ pub enum TrackedError {
 
 /// The motion a simulation of `series` tracks (`bipmirror simulate` and the window): the ground
 /// found from the postures low-passed at `cutoff_hz` ([`Ground::estimate`]); with `turn_feet`,
-/// the postures with their feet turned out of its floor, low-passed and differentiated, then the
-/// low-passed postures turned out of the floor again; without, the postures as given, low-passed.
+/// the postures with their feet turned out of its floor, low-passed and differentiated, then, as
+/// the filter rounds a heel strike back into the floor, the turns the low-passed postures need
+/// added to the postures and all low-passed again; without, the postures as given, low-passed.
 pub fn motion_to_track(
     model: &Model,
     series: &PostureSeries,
@@ -99,9 +102,24 @@ pub fn motion_to_track(
             refix: FloorFix::default(),
         });
     }
-    let (lifted, fix) = feet_out_of_floor(model, series, &ground)?;
+    let (mut lifted, fix) = feet_out_of_floor(model, series, &ground)?;
     let mut motion = lifted.motion(cutoff_hz)?;
-    let refix = FloorTurner::new(model, &ground)?.turn_all(&mut motion.q);
+    let mut turned = motion.q.clone();
+    let refix = FloorTurner::new(model, &ground)?.turn_all(&mut turned);
+    if refix.rows > 0 {
+        // The turns the low-passed postures need, added to the postures they came from (held
+        // rows stay held) and low-passed with them: the rates follow the turned angles.
+        for k in 0..lifted.len() {
+            if k > 0 && series.q[k][..NV] == series.q[k - 1][..NV] {
+                lifted.q[k] = lifted.q[k - 1];
+                continue;
+            }
+            for i in ANKLES.iter().flatten() {
+                lifted.q[k][*i] += turned[k][*i] - motion.q[k][*i];
+            }
+        }
+        motion = lifted.motion(cutoff_hz)?;
+    }
     Ok(Tracked {
         motion,
         ground,
