@@ -166,6 +166,7 @@ fn feed_postures(
             fed.note = Some(format!("the simulation thread could not restart: {e}"));
         }
         stand_on(&sim, None);
+        sim.belt = None;
     }
     if !sim.enabled {
         return;
@@ -173,8 +174,12 @@ fn feed_postures(
     if live {
         feed_live(store, &sim, &mut fed, &mut out);
     } else {
-        feed_recording(store, &sim, &mut fed, &mut out);
-        if fed.pending.is_empty() && fed.postures == store.len() && !fed.finished {
+        // Postures go to the thread as messages later in this frame, `finish` at once: it is
+        // sent a frame after the last posture, so it reaches the thread after it (sent with
+        // it, the last posture undid it and the run stopped one posture short of the end).
+        let all_sent = fed.pending.is_empty() && fed.postures == store.len();
+        feed_recording(store, &mut sim, &mut fed, &mut out);
+        if all_sent && !fed.finished {
             // No posture will follow the last one.
             sim.worker.finish();
             fed.finished = true;
@@ -226,7 +231,7 @@ fn feed_live(
 /// The simulation stands on the recording's ground.
 fn feed_recording(
     store: &FrameStore,
-    sim: &Simulator,
+    sim: &mut Simulator,
     fed: &mut Fed,
     out: &mut MessageWriter<ReferencePosture>,
 ) {
@@ -234,8 +239,10 @@ fn feed_recording(
     if fed.postures < n && store.solved() == n {
         fed.postures = n;
         fed.pending = match filtered_postures(store, sim.model()) {
-            Ok((postures, ground)) => {
+            Ok((postures, ground, belt_from)) => {
                 stand_on(sim, Some(&ground));
+                // A treadmill's postures go in the belt's frame; the ghost is shown back on it.
+                sim.belt = belt_from.map(|t0| (ground, t0));
                 fed.ground = Some(ground);
                 postures
             }
@@ -283,16 +290,22 @@ fn raw_postures(store: &FrameStore) -> Vec<(f64, Q)> {
     out
 }
 
-/// A recording's postures as the simulation takes them, and their ground.
-type Filtered = (Vec<(f64, Q, bool)>, Ground);
+/// A recording's postures as the simulation takes them, their ground, and on a treadmill the
+/// time from which they are in the belt's frame.
+type Filtered = (Vec<(f64, Q, bool)>, Ground, Option<f64>);
 
 /// [`raw_postures`] as `bipmirror simulate` tracks them ([`motion_to_track`]: feet out of the
-/// floor, low-passed zero-phase), each marked when it starts a segment after a gap
+/// floor, low-passed zero-phase, a treadmill's in the belt's frame), each marked when it starts a segment after a gap
 /// ([`bip_dynamics::series::Motion::segment_starts`], the first excepted): the simulation starts
 /// over there; and the ground they stand on.
 fn filtered_postures(store: &FrameStore, model: &Model) -> Result<Filtered, TrackedError> {
     let series = PostureSeries::from_rows(raw_postures(store))?;
-    let Tracked { motion, ground, .. } = motion_to_track(model, &series, DEFAULT_CUTOFF_HZ, true)?;
+    let Tracked {
+        motion,
+        ground,
+        belt_from,
+        ..
+    } = motion_to_track(model, &series, DEFAULT_CUTOFF_HZ, true)?;
     let mut starts = motion.segment_starts.iter().skip(1).peekable();
     let postures = motion
         .time
@@ -300,7 +313,7 @@ fn filtered_postures(store: &FrameStore, model: &Model) -> Result<Filtered, Trac
         .zip(motion.q)
         .map(|(t, q)| (t, q, starts.next_if(|&&s| s == t).is_some()))
         .collect();
-    Ok((postures, ground))
+    Ok((postures, ground, belt_from))
 }
 
 fn set_target(shown: Res<Displayed>, mut target: ResMut<SimulationTarget>) {

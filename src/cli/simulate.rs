@@ -103,6 +103,7 @@ pub fn run(a: SimulateArgs) -> CliResult {
         ground,
         fix,
         refix,
+        belt_from,
     } = motion_to_track(&model, &series, a.cutoff, !a.feet_as_given)
         .map_err(|e| format!("{input}: {e}"))?;
     if fix.rows + refix.rows > 0 && !a.json {
@@ -118,12 +119,11 @@ pub fn run(a: SimulateArgs) -> CliResult {
         );
     }
     // A treadmill trial is simulated on still ground, in the belt's frame (same forces).
-    if ground.is_moving() {
+    if belt_from.is_some() {
         let [vx, vz] = ground.velocity_m_s;
         eprintln!(
             "{input}: a treadmill trial (belt at ({vx:.2}, {vz:.2}) m/s): simulated in the belt's frame, the pelvis advancing at the belt's speed"
         );
-        ground.to_belt_frame(&mut motion);
     }
     let starts = std::mem::take(&mut motion.segment_starts);
     let mut reference = Reference::with_derivatives(motion.time, motion.q, motion.qd, motion.qdd)

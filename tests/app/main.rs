@@ -783,6 +783,45 @@ fn a_recording_is_simulated_on_its_postures_low_passed_zero_phase() {
     assert!(track.len() > 300, "{} samples", track.len());
 }
 
+/// A treadmill recording (the subject in place, the stance feet riding the belt backward at
+/// 1.1 m/s) is simulated in the belt's frame, as `bipmirror simulate` does, and the ghost is
+/// shown back on the treadmill: beside the kinematic robot, not left behind by feet that cannot
+/// slide.
+#[test]
+fn a_treadmill_recording_is_simulated_in_the_belts_frame() {
+    use bip_dynamics::plugin::Simulator;
+    let mut h = harness_with(DynamicsSettings::default());
+    let rows: Vec<(f64, bip_model::Q)> = (0..300)
+        .map(|i| {
+            let t = f64::from(i) / 100.0;
+            let mut q = bip_model::standing();
+            q[14] = 0.05 * (std::f64::consts::PI * t).sin();
+            q[15] = -1.1 * t;
+            (t, q)
+        })
+        .collect();
+    let x = |k: usize| rows[k].1[15];
+    let xs: Vec<f64> = (0..rows.len()).map(x).collect();
+    simulate_postures(&mut h, "treadmill.csv", rows);
+    let belt = h.app.world().resource::<Simulator>().belt;
+    let (ground, _) = belt.expect("a treadmill: simulated in the belt's frame");
+    assert!((ground.velocity_m_s[0] + 1.1).abs() < 0.01, "{ground:?}");
+    for k in [100, 250] {
+        h.command(PlayheadCommand::Seek(k));
+        h.app.update();
+        let s = simulated_at_playhead(h.app.world()).expect("a simulated state");
+        let off = f64::from(s.q[15]) - xs[k];
+        assert!(
+            off.abs() < 0.02,
+            "frame {k}: the ghost {off} m off the kinematics"
+        );
+        assert!(
+            s.event.is_none() && f64::from(s.pelvis_error) < 0.01,
+            "{s:?}"
+        );
+    }
+}
+
 /// The window simulates a recording on the recording's ground, as `bipmirror simulate` does,
 /// not on its first posture's (walking2.c3d's first posture, held before the subject came into
 /// view, stands 2 cm above the subject's floor).

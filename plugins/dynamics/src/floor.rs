@@ -70,6 +70,9 @@ pub struct Tracked {
     /// the postures before low-passing them again.
     pub fix: FloorFix,
     pub refix: FloorFix,
+    /// On a treadmill, the motion is in the belt's frame ([`Ground::to_belt_frame`]) from this
+    /// time on [s]; `None` overground.
+    pub belt_from: Option<f64>,
 }
 
 /// A trial's postures cannot be tracked.
@@ -86,6 +89,7 @@ pub enum TrackedError {
 /// the postures with their feet turned out of its floor, low-passed and differentiated, then, as
 /// the filter rounds a heel strike back into the floor, the turns the low-passed postures need
 /// added to the postures and all low-passed again; without, the postures as given, low-passed.
+/// A treadmill trial is then put in its belt's frame (same forces, still ground).
 pub fn motion_to_track(
     model: &Model,
     series: &PostureSeries,
@@ -94,18 +98,36 @@ pub fn motion_to_track(
 ) -> Result<Tracked, TrackedError> {
     let as_given = series.motion(cutoff_hz)?;
     let ground = Ground::estimate(model, &as_given)?;
-    if !turn_feet {
-        return Ok(Tracked {
-            motion: as_given,
-            ground,
-            fix: FloorFix::default(),
-            refix: FloorFix::default(),
-        });
-    }
-    let (mut lifted, fix) = feet_out_of_floor(model, series, &ground)?;
+    let (mut motion, fix, refix) = if turn_feet {
+        turned_out_of_floor(model, series, cutoff_hz, &ground)?
+    } else {
+        (as_given, FloorFix::default(), FloorFix::default())
+    };
+    let belt_from = ground.is_moving().then(|| {
+        ground.to_belt_frame(&mut motion);
+        motion.time[0]
+    });
+    Ok(Tracked {
+        motion,
+        ground,
+        fix,
+        refix,
+        belt_from,
+    })
+}
+
+/// The postures of `series` turned out of the floor of `ground`, low-passed; then the turns the
+/// low-passed postures need added to the postures and all low-passed again ([`motion_to_track`]).
+fn turned_out_of_floor(
+    model: &Model,
+    series: &PostureSeries,
+    cutoff_hz: f64,
+    ground: &Ground,
+) -> Result<(Motion, FloorFix, FloorFix), TrackedError> {
+    let (mut lifted, fix) = feet_out_of_floor(model, series, ground)?;
     let mut motion = lifted.motion(cutoff_hz)?;
     let mut turned = motion.q.clone();
-    let refix = FloorTurner::new(model, &ground)?.turn_all(&mut turned);
+    let refix = FloorTurner::new(model, ground)?.turn_all(&mut turned);
     if refix.rows > 0 {
         // The turns the low-passed postures need, added to the postures they came from (held
         // rows stay held) and low-passed with them: the rates follow the turned angles.
@@ -120,12 +142,7 @@ pub fn motion_to_track(
         }
         motion = lifted.motion(cutoff_hz)?;
     }
-    Ok(Tracked {
-        motion,
-        ground,
-        fix,
-        refix,
-    })
+    Ok((motion, fix, refix))
 }
 
 /// `series` with its feet turned out of the floor of `ground` (module doc).

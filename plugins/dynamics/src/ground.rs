@@ -121,11 +121,18 @@ impl Ground {
         let [vx, vz] = self.velocity_m_s;
         let t0 = motion.time.first().copied().unwrap_or(0.0);
         for ((t, q), qd) in motion.time.iter().zip(&mut motion.q).zip(&mut motion.qd) {
-            q[15] -= vx * (t - t0);
-            q[17] -= vz * (t - t0);
+            let [dx, dz] = self.travel_m(t0, *t);
+            q[15] -= dx;
+            q[17] -= dz;
             qd[15] -= vx;
             qd[17] -= vz;
         }
+    }
+
+    /// How far the surface moved from `t0` to `t` [m], world X and Z: what a posture in the
+    /// belt's frame ([`Ground::to_belt_frame`] from `t0`) adds to its q16, q18 back in the world.
+    pub fn travel_m(&self, t0: f64, t: f64) -> [f64; 2] {
+        self.velocity_m_s.map(|v| v * (t - t0))
     }
 }
 

@@ -42,6 +42,10 @@ pub struct ReferencePosture {
 pub struct Simulator {
     pub worker: SimWorker,
     pub enabled: bool,
+    /// The postures are fed in a treadmill belt's frame (the ground, and the time from which
+    /// it is: [`crate::ground::Ground::to_belt_frame`]); the samples shown are moved back to the
+    /// world's.
+    pub belt: Option<(crate::ground::Ground, f64)>,
     model: Arc<Model>,
     feed: Feed,
 }
@@ -113,6 +117,7 @@ impl Plugin for DynamicsPlugin {
             .insert_resource(Simulator {
                 worker,
                 enabled: self.enabled,
+                belt: None,
                 model: self.model.clone(),
                 feed: self.feed,
             })
@@ -147,4 +152,9 @@ fn show_simulated(
         (true, Some(t)) => sim.worker.track().covering(t, MAX_SHOWN_LAG_S).copied(),
         _ => None,
     };
+    if let (Some(s), Some((ground, t0))) = (shown.0.as_mut(), sim.belt) {
+        let [dx, dz] = ground.travel_m(t0, s.time);
+        s.q[15] += dx as f32;
+        s.q[17] += dz as f32;
+    }
 }
