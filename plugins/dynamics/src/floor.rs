@@ -131,13 +131,13 @@ fn turned_out_of_floor(
     if refix.rows > 0 {
         // The turns the low-passed postures need, added to the postures they came from (held
         // rows stay held) and low-passed with them: the rates follow the turned angles.
-        for k in 0..lifted.len() {
+        for (k, (after, before)) in turned.iter().zip(&motion.q).enumerate() {
             if k > 0 && series.q[k][..NV] == series.q[k - 1][..NV] {
                 lifted.q[k] = lifted.q[k - 1];
                 continue;
             }
-            for i in ANKLES.iter().flatten() {
-                lifted.q[k][*i] += turned[k][*i] - motion.q[k][*i];
+            for &i in ANKLES.iter().flatten() {
+                lifted.q[k][i] += after[i] - before[i];
             }
         }
         motion = lifted.motion(cutoff_hz)?;
@@ -189,19 +189,19 @@ impl<'a> FloorTurner<'a> {
         let (mut sq, mut turned) = (0.0, 0usize);
         for q in qs {
             let mut row_turned = false;
-            for side in 0..2 {
+            for (side, &ankle) in ANKLES.iter().enumerate() {
                 let floor = self.ground.height_m + self.ground.stance_m[side];
                 let feet = &self.corners[4 * side..4 * side + 4];
                 let before = depth(model, &mut self.data, q, feet, floor);
                 if before <= TOLERANCE_M {
                     continue;
                 }
-                let start = ANKLES[side].map(|i| q[i]);
-                turn(model, &mut self.data, q, feet, floor, ANKLES[side], start);
+                let start = ankle.map(|i| q[i]);
+                turn(model, &mut self.data, q, feet, floor, ankle, start);
                 let after = depth(model, &mut self.data, q, feet, floor);
                 fix.depth_before_m = fix.depth_before_m.max(before);
                 fix.depth_after_m = fix.depth_after_m.max(after);
-                for (k, &i) in ANKLES[side].iter().enumerate() {
+                for (k, &i) in ankle.iter().enumerate() {
                     let d = (q[i] - start[k]).to_degrees();
                     fix.max_deg = fix.max_deg.max(d.abs());
                     sq += d * d;
