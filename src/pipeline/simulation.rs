@@ -20,7 +20,7 @@ pub const SIDE_OFFSET_M: f64 = 0.9;
 pub enum GainsPreset {
     /// 1000 N·m/rad, 20 N·m·s/rad: compliant, tracks loosely.
     Soft,
-    /// 10 000 N·m/rad, 200 N·m·s/rad (`bip_dynamics`' default).
+    /// `bip_dynamics`' default: 10 000 N·m/rad, 200 N·m·s/rad, the ankles' pitch 1500 / 100.
     Default,
     /// 30 000 N·m/rad, 600 N·m·s/rad: tracks closely.
     Stiff,

@@ -33,15 +33,23 @@ pub struct Gains {
     pub kd: [f64; NJ],
 }
 
+/// The ankles' pitch joints (q2 right, q6 left; 0-based).
+pub const ANKLE_PITCH: [usize; 2] = [1, 5];
+
 impl Default for Gains {
-    /// 10 000 N·m/rad and 200 N·m·s/rad on every joint: BIP's geared joints are position
-    /// controlled. 3000 / 60 left 1.3° RMS of joint error on the synthetic walk, these 0.4°
-    /// (`docs/dynamics.md`); implicit, they stay stable at 1 ms.
+    /// 10 000 N·m/rad and 200 N·m·s/rad on every joint but the ankles' pitch: BIP's geared
+    /// joints are position controlled. 3000 / 60 left 1.3° RMS of joint error on the synthetic
+    /// walk, these 0.4° (`docs/dynamics.md`); implicit, they stay stable at 1 ms. The ankles'
+    /// pitch (q2, q6) is compliant, 1500 N·m/rad and 100 N·m·s/rad, as a landing robot's ankle
+    /// control is: the flat foot settles on the floor at heel strike instead of levering the
+    /// stiff leg and the pelvis up (walking5's pelvis 11.9 → 10.0 mm RMS, the walk's heel strikes
+    /// from 16–27 mm to under 7 mm; the synthetic walk's joints 0.46° → 0.92° RMS).
     fn default() -> Self {
-        Self {
-            kp: [10_000.0; NJ],
-            kd: [200.0; NJ],
+        let (mut kp, mut kd) = ([10_000.0; NJ], [200.0; NJ]);
+        for i in ANKLE_PITCH {
+            (kp[i], kd[i]) = (1500.0, 100.0);
         }
+        Self { kp, kd }
     }
 }
 
