@@ -4,7 +4,9 @@
 //! both calibrated on the trial itself as `bipmirror solve` does. Criterion gives the mean time
 //! of a frame solved in order (the trial loops, restarting cold at its start); a plain pass
 //! afterwards prints the distribution of the solver's own per-frame timing (nearest-rank
-//! percentiles: the smallest time that at least the fraction p of the frames do not exceed).
+//! percentiles: the smallest time that at least the fraction p of the frames do not exceed)
+//! and the frames at or above its p99 (iterations, markers, unobserved and damped directions,
+//! flags).
 //!
 //! `cargo bench -p bip_posture --no-default-features --bench trials` (needs `../shared/data` or
 //! `BIPMIRROR_DATA`; prints a skip without it).
@@ -81,6 +83,7 @@ fn distribution(t: &Trial) {
     let mut solver = t.solver.clone();
     let mut times = Vec::with_capacity(t.frames.len());
     let mut raw = Vec::with_capacity(t.frames.len());
+    let mut slowest = Vec::with_capacity(t.frames.len());
     let (mut iterations, mut outliers, mut restarted) = (0u64, 0u64, 0u64);
     for f in &t.frames {
         let mut best = f64::INFINITY;
@@ -91,6 +94,7 @@ fn distribution(t: &Trial) {
         let p = solver.solve(f);
         raw.push(p.report.solve_time_us);
         times.push(best.min(p.report.solve_time_us));
+        slowest.push((best.min(p.report.solve_time_us), slowest.len(), p.report));
         iterations += u64::from(p.report.iterations);
         outliers += u64::from(p.report.outliers);
         restarted += u64::from(p.report.flags.contains(PostureFlags::RESTARTED));
@@ -113,6 +117,15 @@ fn distribution(t: &Trial) {
         outliers,
         restarted
     );
+    // The frames at or above the p99 (on 142–151 frames, the two slowest).
+    slowest.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let tail = slowest.len() + 1 - ((0.99 * slowest.len() as f64).ceil() as usize).max(1);
+    for (us, k, r) in slowest.iter().take(tail) {
+        println!(
+            "  frame {k}: {us:.1} µs, {} iterations, {} markers, {} unobserved + {} damped directions, flags {:#b}",
+            r.iterations, r.markers_used, r.null_directions, r.damped_directions, r.flags.0
+        );
+    }
 }
 
 fn main() {
