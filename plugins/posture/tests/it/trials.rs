@@ -41,14 +41,25 @@ fn compare(a: &[f64], b: &[f64]) -> (f64, f64) {
     (r, (sd2 / n - (sd / n).powi(2)).max(0.0).sqrt())
 }
 
-/// Calibrates the subject on the calibration recording, then solves every frame of `trial`.
+/// Calibrates the subject on the first 60 frames of the calibration recording, then solves
+/// every frame of `trial`.
 fn solve_trial(set: &MarkerSet, calib: &Recording, trial: &Recording) -> (Solver, Vec<Posture>) {
+    solve_trial_calibrated_on(set, calib, 60, trial)
+}
+
+/// [`solve_trial`] with a calibration window of `window` frames.
+fn solve_trial_calibrated_on(
+    set: &MarkerSet,
+    calib: &Recording,
+    window: usize,
+    trial: &Recording,
+) -> (Solver, Vec<Posture>) {
     let model = Model::bip2000();
     let cfg = SolverConfig {
         calibrate_offsets: true,
         ..SolverConfig::default()
     };
-    let c = calibrate_frames(&model, set, &cfg, &calib.frames, 60).expect("calibrates");
+    let c = calibrate_frames(&model, set, &cfg, &calib.frames, window).expect("calibrates");
     assert!(c.trusted(), "calibration warnings: {:?}", c.warnings);
     let mut solver = Solver::new(model, set.clone(), cfg);
     solver.apply_calibration(c);
@@ -197,4 +208,33 @@ fn walking2_joint_centres_tracks_without_divergence() {
     assert!(worst_rms < 0.04, "largest frame RMS {worst_rms} m");
     let rms = (sum2 / n.max(1) as f64).sqrt();
     assert!(rms <= 0.02, "marker RMS {rms} m over the solved frames");
+}
+
+/// walking2 calibrated on its first 300 frames (as the bench `trials` does): the frames with
+/// 3–5 markers as the subject leaves the volume (1100–1200), held mostly by the prior. A
+/// restart that fits their few markers is the state the next frame starts from: before, its
+/// bound-blocked fit was not, the next warm fit started from the last good frame, which the
+/// subject walks away from, failed again, and frames 1176–1196 all restarted.
+#[test]
+fn walking2_few_marker_frames_do_not_restart_in_a_row() {
+    let Some(data) = bip_testkit::shared_data() else {
+        return;
+    };
+    let trial = read(&data.join("walking/opensim-core-c3d/walking2.c3d"));
+    let model = Model::bip2000();
+    let set = MarkerSet::detect(&trial.labels, &model)
+        .set
+        .expect("a set fits");
+    let (_, postures) = solve_trial_calibrated_on(&set, &trial, 300, &trial);
+    let (mut run, mut restarted) = (0, 0);
+    for (k, p) in postures.iter().enumerate() {
+        if p.report.flags.contains(PostureFlags::RESTARTED) {
+            run += 1;
+            restarted += 1;
+        } else {
+            run = 0;
+        }
+        assert!(run <= 3, "frames {}..={k} all restarted", k + 1 - run);
+    }
+    assert!(restarted <= 25, "{restarted} frames restarted");
 }
