@@ -62,9 +62,8 @@ pub struct Analysis {
 pub struct Observability {
     scratch: SMatrix<f64, NQ, NQ>,
     projector: SMatrix<f64, NQ, NQ>,
-    /// Σ w v vᵀ over the damped directions of the last analysis, and the projector onto them.
+    /// Σ w v vᵀ over the damped directions of the last analysis.
     damping: SMatrix<f64, NQ, NQ>,
-    damped_projector: SMatrix<f64, NQ, NQ>,
     /// Orthonormal basis of the unobserved directions of the last analysis (the first
     /// `null_directions` columns), then of the damped ones (the next `damped_directions`).
     null_basis: SMatrix<f64, NQ, NQ>,
@@ -196,7 +195,6 @@ impl Observability {
             scratch: SMatrix::zeros(),
             projector: SMatrix::zeros(),
             damping: SMatrix::zeros(),
-            damped_projector: SMatrix::zeros(),
             null_basis: SMatrix::zeros(),
             basis: SMatrix::zeros(),
             basis_valid: false,
@@ -219,11 +217,6 @@ impl Observability {
     /// when none).
     pub fn damping(&self) -> &SMatrix<f64, NQ, NQ> {
         &self.damping
-    }
-
-    /// Orthogonal projector onto the damped directions of the last analysis.
-    pub fn damped_projector(&self) -> &SMatrix<f64, NQ, NQ> {
-        &self.damped_projector
     }
 
     /// Orthonormal basis of the unobserved directions of the last analysis: its first
@@ -295,7 +288,6 @@ impl Observability {
     ) -> Analysis {
         self.projector.fill(0.0);
         self.damping.fill(0.0);
-        self.damped_projector.fill(0.0);
         let unknowns = free.iter().filter(|f| **f).count();
         let mut out = Analysis {
             unknowns: unknowns as u32,
@@ -346,8 +338,7 @@ impl Observability {
                 let w = damping_weight(out.smallest_singular[k], lambda);
                 if w > 0.0 {
                     let v = self.basis.column(k);
-                    self.damping += v * v.transpose() * w;
-                    self.damped_projector += v * v.transpose();
+                    self.damping.ger(w, &v, &v, 1.0);
                     self.null_basis.set_column(k, &v);
                     out.damped_directions += 1;
                 }
@@ -425,7 +416,7 @@ impl Observability {
         self.basis_valid = unknowns >= BLOCK;
         for k in 0..out.null_directions as usize {
             let v = decomposition.eigenvectors.column(order[k]);
-            self.projector += v * v.transpose();
+            self.projector.ger(1.0, &v, &v, 1.0);
             self.null_basis.set_column(k, &v);
             for i in 0..NQ {
                 if free[i] && v[i].abs() >= cfg.null_component_threshold {
@@ -440,8 +431,7 @@ impl Observability {
                 break;
             }
             let v = decomposition.eigenvectors.column(o);
-            self.damping += v * v.transpose() * w;
-            self.damped_projector += v * v.transpose();
+            self.damping.ger(w, &v, &v, 1.0);
             self.null_basis.set_column(k, &v);
             out.damped_directions += 1;
         }
