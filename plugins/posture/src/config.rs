@@ -80,6 +80,13 @@ pub struct SolverConfig {
     /// At most this many outliers are dropped on one frame.
     #[serde(default = "default_max_outliers")]
     pub max_outliers: usize,
+    /// Once the markers' layout is calibrated (dimensions fixed), a marker whose distances to
+    /// the other visible markers of its segment all match the layout within this [m] moves
+    /// rigidly with them and is never dropped as an outlier; one whose distances to two or more
+    /// of them do not, while those match among themselves, is an artefact of the frame and is
+    /// dropped ([`crate::solver`]).
+    #[serde(default = "default_rigidity_m")]
+    pub rigidity_tolerance_m: f64,
 }
 
 fn default_target_std() -> f64 {
@@ -96,6 +103,10 @@ fn default_outlier_m() -> f64 {
 
 fn default_max_outliers() -> usize {
     3
+}
+
+fn default_rigidity_m() -> f64 {
+    0.01
 }
 
 impl Default for SolverConfig {
@@ -123,6 +134,7 @@ impl Default for SolverConfig {
             foot_flat: false,
             outlier_threshold_m: default_outlier_m(),
             max_outliers: default_max_outliers(),
+            rigidity_tolerance_m: default_rigidity_m(),
         }
     }
 }
@@ -172,6 +184,7 @@ impl SolverConfig {
         positive("match_tolerance_rad", self.match_tolerance_rad)?;
         positive("target_std", self.target_std)?;
         positive("outlier_threshold_m", self.outlier_threshold_m)?;
+        positive("rigidity_tolerance_m", self.rigidity_tolerance_m)?;
         if self.history_s / self.history_step_s > 1e5 {
             return Err(SolverError::InvalidConfig {
                 field: "history_step_s",

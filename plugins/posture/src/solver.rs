@@ -158,6 +158,13 @@ pub struct Solver {
     dropped: Vec<bool>,
     /// Markers of this frame kept dropped from the last one (until they fit again).
     carried: Vec<bool>,
+    /// Pairs of markers on the same segment.
+    pairs: Vec<(usize, usize)>,
+    /// Markers of this frame that move rigidly with the other measured markers of their
+    /// segment (never outliers).
+    rigid: Vec<bool>,
+    /// Per marker, its pairs within and beyond the rigidity tolerance on this frame.
+    pair_counts: Vec<(u32, u32)>,
     /// Boxed, as the analysis below: a restart swaps them with its own.
     gn: Box<GaussNewton>,
     /// Model workspace of the cold-start alignment.
@@ -235,6 +242,11 @@ impl Solver {
                 Dims::Collecting(Window::new(window_frames, n))
             }
         };
+        let points = set.points();
+        let pairs: Vec<(usize, usize)> = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .filter(|&(i, j)| points[i].frame == points[j].frame)
+            .collect();
         let mut angles = [false; NQ];
         for k in 0..model.n_frames() {
             if let Joint::Revolute { q, .. } = model.frame(k).joint() {
@@ -273,6 +285,9 @@ impl Solver {
             residuals: vec![f64::NAN; n],
             dropped: vec![false; n],
             carried: vec![false; n],
+            pairs,
+            rigid: vec![false; n],
+            pair_counts: vec![(0, 0); n],
             observability: Box::new(Observability::new()),
             kept: Kept::new(n),
             prior: SMatrix::zeros(),
@@ -437,10 +452,13 @@ impl Solver {
         // A marker dropped as an outlier on the last frame starts this one dropped (a swapped,
         // ghost or badly placed marker usually stays so for a while) and is taken back once the
         // solution without it fits it again: no solve is spent rediscovering it every frame.
+        // One that moves rigidly with the other markers of its segment comes back at once.
+        self.check_rigidity();
         let mut outliers = 0u32;
         for i in 0..self.points.len() {
             let keep_dropped = !cold
                 && self.dropped[i]
+                && !self.rigid[i]
                 && self.visible[i]
                 && n_visible - (outliers as usize) > self.cfg.min_markers;
             self.dropped[i] = keep_dropped;
@@ -754,7 +772,40 @@ impl Solver {
             return None;
         }
         let others = ((sum2 - worst_r * worst_r).max(0.0) / (n - 1) as f64).sqrt();
-        worst.filter(|_| worst_r > 3.0 * others)
+        // A marker that moves rigidly with the rest of its segment is where that segment is:
+        // its residual says the fit misplaces the segment (a poorly observed one), not that the
+        // marker is wrong.
+        worst.filter(|&i| worst_r > 3.0 * others && !self.rigid[i])
+    }
+
+    /// Sets [`Solver::rigid`] on the calibrated layout (dimensions fixed): a measured marker
+    /// whose distance to each other measured marker of its segment, one at least, is that of
+    /// their body points within `rigidity_tolerance_m`. Allocation-free.
+    fn check_rigidity(&mut self) {
+        self.rigid.fill(false);
+        if !matches!(self.dims, Dims::Fixed) {
+            return;
+        }
+        self.pair_counts.fill((0, 0));
+        let q = with_dims(&standing(), self.dims_value);
+        for &(i, j) in &self.pairs {
+            if !self.visible[i] || !self.visible[j] {
+                continue;
+            }
+            let layout = (self.points[i].local_at(&q) - self.points[j].local_at(&q)).norm();
+            let d = ((self.positions[i] - self.positions[j]).norm() - layout).abs();
+            for m in [i, j] {
+                let c = &mut self.pair_counts[m];
+                if d <= self.cfg.rigidity_tolerance_m {
+                    c.0 += 1;
+                } else {
+                    c.1 += 1;
+                }
+            }
+        }
+        for (r, &(within, beyond)) in self.rigid.iter_mut().zip(&self.pair_counts) {
+            *r = within > 0 && beyond == 0;
+        }
     }
 
     /// Keeps the residual of each used marker of the last linearisation (NaN for the others).
