@@ -36,6 +36,11 @@
 //! dropped and the fit goes on from where it stands (up to `max_outliers` markers); a marker
 //! dropped on one frame starts the next one dropped and is taken back as soon as the solution
 //! without it lies within the threshold of it, so a persistent outlier costs no extra solve.
+//! Once the dimensions are fixed, a marker whose distances to the other measured markers of its
+//! segment match the calibrated layout (`rigidity_tolerance_m`) is never dropped, and comes back
+//! at once if it was: it moves with its segment, so a large residual means the fit misplaces the
+//! segment (one poorly observed by the other markers), and without it the test above is
+//! circular (the segment, then held by the prior, never comes back within the threshold).
 //! Markers are weighted by their set weight. A warm fit that a joint limit stops with every
 //! residual within the threshold and their RMS within half of it is kept
 //! (`BOUND_BLOCKED`: the subject goes beyond BIP's range). A warm solve that still does not fit (not converged, or a
