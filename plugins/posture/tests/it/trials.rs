@@ -210,13 +210,14 @@ fn walking2_joint_centres_tracks_without_divergence() {
     assert!(rms <= 0.02, "marker RMS {rms} m over the solved frames");
 }
 
-/// walking2 calibrated on its first 300 frames (as the bench `trials` does): the frames with
-/// 3–5 markers as the subject leaves the volume (1100–1200), held mostly by the prior. A
+/// walking2 calibrated on its first 300 frames (as the bench `trials` does). The frames with
+/// 3–5 markers as the subject leaves the volume (1100–1200), held mostly by the prior: a
 /// restart that fits their few markers is the state the next frame starts from: before, its
 /// bound-blocked fit was not, the next warm fit started from the last good frame, which the
-/// subject walks away from, failed again, and frames 1176–1196 all restarted.
+/// subject walks away from, failed again, and frames 1176–1196 all restarted. And no marker
+/// that moves rigidly with its segment is dropped as an outlier.
 #[test]
-fn walking2_few_marker_frames_do_not_restart_in_a_row() {
+fn walking2_restarts_no_run_of_frames_and_keeps_rigid_markers() {
     let Some(data) = bip_testkit::shared_data() else {
         return;
     };
@@ -237,4 +238,9 @@ fn walking2_few_marker_frames_do_not_restart_in_a_row() {
         assert!(run <= 3, "frames {}..={k} all restarted", k + 1 - run);
     }
     assert!(restarted <= 25, "{restarted} frames restarted");
+    // RTH3 stays within 1 mm of its calibrated distance to RTH1 on frames 271–343; dropped as
+    // an outlier on 271, it was kept out on all of them (the fit without it, the right thigh
+    // then held by the prior, ended up to 345 mm from it) until the rigidity guard.
+    let outliers: u32 = postures.iter().map(|p| p.report.outliers).sum();
+    assert!(outliers <= 10, "{outliers} markers dropped as outliers");
 }
