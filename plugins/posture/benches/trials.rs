@@ -1,6 +1,6 @@
 //! Per-frame solve on the real trials of `docs/validation.md` (issue 8 §3: ≤ 100 µs at p99 for
 //! 60–250 Hz trials with 20–45 markers): OpenSim's subject01 walk calibrated on its static
-//! trial, opensim-core's walking2 (joint-centres set) and c3d.org's gait-pig (Plug-in Gait),
+//! trial, opensim-core's walking2 and walking5 (joint-centres set) and c3d.org's gait-pig (Plug-in Gait),
 //! both calibrated on the trial itself as `bipmirror solve` does. Criterion gives the mean time
 //! of a frame solved in order (the trial loops, restarting cold at its start); a plain pass
 //! afterwards prints the distribution of the solver's own per-frame timing (nearest-rank
@@ -143,6 +143,11 @@ fn main() {
         trial(
             "walking2",
             &data.join("walking/opensim-core-c3d/walking2.c3d"),
+            None,
+        ),
+        trial(
+            "walking5",
+            &data.join("walking/opensim-core-c3d/walking5.c3d"),
             None,
         ),
         trial(

@@ -545,15 +545,7 @@ impl Solver {
             );
             self.swap_restart_state();
             let mut q2 = restart;
-            let (mut o2, a2) = self.solve_visible(&restart, &free, lambda, &mut q2);
-            if o2.bound_blocked && a2.null_directions >= FEW_MARKER_NULL && self.markers_fitted(&o2)
-            {
-                // A frame held mostly by the prior: a limit stopping the restart is no sign of
-                // a wrong minimum (the few markers fit); kept as the warm fit would be, so that
-                // the next frame starts from it instead of the last good state, which the
-                // subject walks away from (walking2's 3-marker frames 1176–1196).
-                o2.converged = true;
-            }
+            let (o2, a2) = self.solve_visible(&restart, &free, lambda, &mut q2);
             if self.fits(&o2) || o2.residual_rms_m < outcome.residual_rms_m {
                 flags.insert(PostureFlags::RESTARTED);
                 self.futile = None;

@@ -210,14 +210,13 @@ fn walking2_joint_centres_tracks_without_divergence() {
     assert!(rms <= 0.02, "marker RMS {rms} m over the solved frames");
 }
 
-/// walking2 calibrated on its first 300 frames (as the bench `trials` does). The frames with
-/// 3–5 markers as the subject leaves the volume (1100–1200), held mostly by the prior: a
-/// restart that fits their few markers is the state the next frame starts from: before, its
-/// bound-blocked fit was not, the next warm fit started from the last good frame, which the
-/// subject walks away from, failed again, and frames 1176–1196 all restarted. And no marker
-/// that moves rigidly with its segment is dropped as an outlier.
+/// walking2 calibrated on its first 300 frames (as the bench `trials` does): no marker that moves
+/// rigidly with its segment is dropped as an outlier. (The frames with 3–5 markers as the subject
+/// leaves the volume, 1100–1200, are restarted from the last good frame on a run: keeping their
+/// bound-blocked fits instead, as the next frames' start, let the pelvis drift 0.7 m more over
+/// the last 0.8 s and the simulation tracking it 27 mm off, against 11 mm.)
 #[test]
-fn walking2_restarts_no_run_of_frames_and_keeps_rigid_markers() {
+fn walking2_keeps_rigid_markers() {
     let Some(data) = bip_testkit::shared_data() else {
         return;
     };
@@ -227,17 +226,6 @@ fn walking2_restarts_no_run_of_frames_and_keeps_rigid_markers() {
         .set
         .expect("a set fits");
     let (_, postures) = solve_trial_calibrated_on(&set, &trial, 300, &trial);
-    let (mut run, mut restarted) = (0, 0);
-    for (k, p) in postures.iter().enumerate() {
-        if p.report.flags.contains(PostureFlags::RESTARTED) {
-            run += 1;
-            restarted += 1;
-        } else {
-            run = 0;
-        }
-        assert!(run <= 3, "frames {}..={k} all restarted", k + 1 - run);
-    }
-    assert!(restarted <= 25, "{restarted} frames restarted");
     // RTH3 stays within 1 mm of its calibrated distance to RTH1 on frames 271–343; dropped as
     // an outlier on 271, it was kept out on all of them (the fit without it, the right thigh
     // then held by the prior, ended up to 345 mm from it) until the rigidity guard.
