@@ -144,20 +144,26 @@ fn subject01_walk_matches_opensim_ik() {
     }
 }
 
+/// opensim-core's walking2.c3d and the set detected for it (joint-centres); `None` without the
+/// shared data.
+fn walking2() -> Option<(Recording, MarkerSet)> {
+    let data = bip_testkit::shared_data()?;
+    let trial = read(&data.join("walking/opensim-core-c3d/walking2.c3d"));
+    let set = MarkerSet::detect(&trial.labels, &Model::bip2000())
+        .set
+        .expect("a built-in set fits walking2");
+    assert_eq!(set.name(), "joint-centres");
+    Some((trial, set))
+}
+
 /// walking2 with the joint-centres set, calibrated on the trial itself: never diverges (finite,
 /// no residual beyond a few centimetres, no jump between frames beyond the motion), the frames
 /// with the joint centres fitted closely.
 #[test]
 fn walking2_joint_centres_tracks_without_divergence() {
-    let Some(data) = bip_testkit::shared_data() else {
+    let Some((trial, set)) = walking2() else {
         return;
     };
-    let trial = read(&data.join("walking/opensim-core-c3d/walking2.c3d"));
-    let model = Model::bip2000();
-    let set = MarkerSet::detect(&trial.labels, &model)
-        .set
-        .expect("a built-in set fits walking2");
-    assert_eq!(set.name(), "joint-centres");
     let (_, postures) = solve_trial(&set, &trial, &trial);
     let mut steps = Vec::new();
     let (mut sum2, mut n) = (0.0, 0usize);
@@ -217,14 +223,9 @@ fn walking2_joint_centres_tracks_without_divergence() {
 /// the last 0.8 s and the simulation tracking it 27 mm off, against 11 mm.)
 #[test]
 fn walking2_keeps_rigid_markers() {
-    let Some(data) = bip_testkit::shared_data() else {
+    let Some((trial, set)) = walking2() else {
         return;
     };
-    let trial = read(&data.join("walking/opensim-core-c3d/walking2.c3d"));
-    let model = Model::bip2000();
-    let set = MarkerSet::detect(&trial.labels, &model)
-        .set
-        .expect("a set fits");
     let (_, postures) = solve_trial_calibrated_on(&set, &trial, 300, &trial);
     // RTH3 stays within 1 mm of its calibrated distance to RTH1 on frames 271–343; dropped as
     // an outlier on 271, it was kept out on all of them (the fit without it, the right thigh
