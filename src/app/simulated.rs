@@ -13,11 +13,12 @@ use bip_dynamics::ground::Ground;
 use bip_dynamics::plugin::{
     DynamicsPlugin, DynamicsSystems, ReferencePosture, SimulatedState, SimulationTarget, Simulator,
 };
-use bip_dynamics::series::{DEFAULT_CUTOFF_HZ, PostureSeries};
+use bip_dynamics::series::{DEFAULT_CUTOFF_HZ, PostureSeries, determined_span};
 use bip_dynamics::sim::SimConfig;
 use bip_dynamics::worker::{Feed, PostureGate};
 use bip_model::plugin::{Robot, spawn_robot};
 use bip_model::{Model, NQ, Q};
+use bip_posture::legs_and_pelvis_determined;
 use bip_timeline::plugin::SessionTimeline;
 use bip_timeline::store::FrameStore;
 use std::sync::Arc;
@@ -272,10 +273,12 @@ fn feed_recording(
 }
 
 /// The store's postures in time order, one every [`bip_dynamics::worker::REFERENCE_INTERVAL_S`]
-/// at most.
+/// at most, from the first whose markers determine the legs and pelvis to the last, as
+/// `bipmirror simulate` takes a recording (before and after, a subject entering or leaving the
+/// volume is the solver's prior).
 fn raw_postures(store: &FrameStore) -> Vec<(f64, Q)> {
     let mut gate = PostureGate::default();
-    let mut out = Vec::new();
+    let (mut out, mut determined) = (Vec::new(), Vec::new());
     for k in 0..store.len() {
         let (Some(p), Some(time)) = (store.posture(k), store.time(k)) else {
             break;
@@ -284,10 +287,17 @@ fn raw_postures(store: &FrameStore) -> Vec<(f64, Q)> {
             let mut q = [0.0; NQ];
             p.q_into(&mut q);
             out.push((time, q));
+            determined.push(legs_and_pelvis_determined(
+                p.summary.flags,
+                p.summary.unobserved,
+            ));
             gate.kept(time);
         }
     }
-    out
+    match determined_span(&determined) {
+        Some(span) => out[span].to_vec(),
+        None => out,
+    }
 }
 
 /// A recording's postures as the simulation takes them, their ground, and on a treadmill the

@@ -56,7 +56,7 @@ pub fn run(a: DynamicsArgs) -> CliResult {
 
 fn run_inverse(a: InverseArgs) -> CliResult {
     let model = Model::bip2000();
-    let series = load_postures(&a.input)?;
+    let (series, _) = load_postures(&a.input)?;
     let cfg = InverseConfig {
         cutoff_hz: a.cutoff,
         mu: a.mu,
@@ -91,15 +91,18 @@ fn run_inverse(a: InverseArgs) -> CliResult {
 }
 
 /// The posture series of `path`: a posture file (CSV whose header names `q1`, or an empty one;
-/// our `.mot`) read as it is, any other recording solved with `solve`'s defaults. Errors are
-/// one line naming the file (and the row).
-pub fn load_postures(path: &Path) -> Result<PostureSeries, CliError> {
+/// our `.mot`) read as it is, any other recording solved with `solve`'s defaults, with whether
+/// the markers of each frame determine its legs and pelvis
+/// ([`bip_posture::legs_and_pelvis_determined`]; `None` for a posture file, which does not
+/// say). Errors are one line naming the file (and the row).
+pub fn load_postures(path: &Path) -> Result<(PostureSeries, Option<Vec<bool>>), CliError> {
     if let Some(series) = crate::pipeline::postures::read(path, &bip_model::Model::bip2000())? {
-        return Ok(series);
+        return Ok((series, None));
     }
     let named = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let (time, q) = super::solve::solve_recording(path)?;
-    Ok(PostureSeries::from_rows(time.into_iter().zip(q)).map_err(|e| named(&e))?)
+    let (time, q, determined) = super::solve::solve_recording(path)?;
+    let series = PostureSeries::from_rows(time.into_iter().zip(q)).map_err(|e| named(&e))?;
+    Ok((series, Some(determined)))
 }
 
 fn print_summary(

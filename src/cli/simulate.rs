@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use bip_dynamics::floor::{FloorFix, Tracked, motion_to_track};
-use bip_dynamics::series::DEFAULT_CUTOFF_HZ;
+use bip_dynamics::series::{DEFAULT_CUTOFF_HZ, PostureSeries, determined_span};
 use bip_dynamics::sim::{
     Assist, AssistGains, EventKind, Reference, RunMetrics, RunSummary, SimConfig, SimState,
     Simulation,
@@ -96,7 +96,8 @@ struct Run {
 
 pub fn run(a: SimulateArgs) -> CliResult {
     let input = a.input.display().to_string();
-    let series = super::dynamics::load_postures(&a.input)?;
+    let (series, determined) = super::dynamics::load_postures(&a.input)?;
+    let (series, untracked) = tracked_rows(&input, series, determined.as_deref(), !a.json);
     let model = Model::bip2000();
     let Tracked {
         mut motion,
@@ -155,7 +156,7 @@ pub fn run(a: SimulateArgs) -> CliResult {
         std::fs::write(path, csv_text(&run.rows))
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
-    let json = figures(&run, &config, [&fix, &refix]);
+    let json = figures(&run, &config, [&fix, &refix], untracked);
     if let Some(dir) = &a.report {
         write_report(dir, &input, &run, &json)?;
     }
@@ -165,6 +166,36 @@ pub fn run(a: SimulateArgs) -> CliResult {
         print_summary(&run, &json);
     }
     Ok(())
+}
+
+/// The rows of a solved recording a simulation tracks: from the first frame whose markers
+/// determine the legs and pelvis to the last ([`determined_span`]); before and after it (a subject
+/// entering and leaving the volume) the postures are the solver's prior and are not simulated.
+/// All rows of a posture file (it does not say), or when no frame is determined. Also the number
+/// of rows left out.
+fn tracked_rows(
+    input: &str,
+    series: PostureSeries,
+    determined: Option<&[bool]>,
+    say: bool,
+) -> (PostureSeries, usize) {
+    let n = series.len();
+    match determined.and_then(determined_span) {
+        Some(span) if span.len() < n => {
+            if say {
+                eprintln!(
+                    "{input}: frames {}–{} of {n} simulated ({:.2}–{:.2} s): before and after, the markers do not determine the legs and pelvis",
+                    span.start + 1,
+                    span.end,
+                    series.time[span.start],
+                    series.time[span.end - 1]
+                );
+            }
+            let left_out = n - span.len();
+            (series.rows(span), left_out)
+        }
+        _ => (series, 0),
+    }
 }
 
 /// The assist's gains with the bounds and stiffness factor asked for.
@@ -317,8 +348,14 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 
 /// The `--json` figures (keys as in issue 9).
 /// The `--json` figures; `turned`: the feet's turns out of the floor before and after the
-/// low-pass ([`motion_to_track`]).
-fn figures(run: &Run, config: &SimConfig, turned: [&FloorFix; 2]) -> serde_json::Value {
+/// low-pass ([`motion_to_track`]); `untracked`: the recording's frames not simulated
+/// ([`tracked_rows`]).
+fn figures(
+    run: &Run,
+    config: &SimConfig,
+    turned: [&FloorFix; 2],
+    untracked: usize,
+) -> serde_json::Value {
     let s = &run.summary;
     let duration = match (run.rows.first(), run.rows.last()) {
         (Some(a), Some(b)) => b.time - a.time,
@@ -343,6 +380,7 @@ fn figures(run: &Run, config: &SimConfig, turned: [&FloorFix; 2]) -> serde_json:
         "assist": match config.assist { Assist::Residual => "residual", Assist::None => "none" },
         "fell_at_s": run.fell_at,
         "restarts_after_gaps": run.restarts,
+        "untracked_frames": untracked,
         "feet_turned": { "postures": turned[0], "low_passed": turned[1] },
         "tracking": {
             "joint_rms_deg": s.joint_rms_deg,

@@ -300,7 +300,9 @@ fn solve_all(
 
 /// The postures of a recording solved with `solve`'s default settings (as `time`, q rows), for
 /// the commands that take "a posture CSV or any recording".
-pub fn solve_recording(path: &Path) -> Result<(Vec<f64>, Vec<Q>), Box<dyn std::error::Error>> {
+pub fn solve_recording(
+    path: &Path,
+) -> Result<(Vec<f64>, Vec<Q>, Vec<bool>), Box<dyn std::error::Error>> {
     use clap::{Args, FromArgMatches};
     let matches = SolveArgs::augment_args(clap::Command::new("solve")).try_get_matches_from([
         OsStr::new("solve"),
@@ -314,6 +316,10 @@ pub fn solve_recording(path: &Path) -> Result<(Vec<f64>, Vec<Q>), Box<dyn std::e
     Ok((
         input.frames.iter().map(|f| f.time).collect(),
         postures.iter().map(|p| p.q).collect(),
+        postures
+            .iter()
+            .map(|p| bip_posture::legs_and_pelvis_determined(p.report.flags.0, p.report.null_dofs))
+            .collect(),
     ))
 }
 

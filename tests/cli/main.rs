@@ -244,6 +244,33 @@ fn simulate_turns_the_feet_of_a_real_trial_out_of_the_floor() {
         "{fix}"
     );
     assert_eq!(as_given["feet_turned"]["postures"]["rows"], 0);
+    // The recording itself, solved by `simulate`: only the frames whose markers determine the
+    // legs and pelvis are simulated (the subject entering and leaving the volume, with 1–23 of
+    // its 44 markers, is not), which a posture file cannot say.
+    let out = bipmirror(&[
+        "simulate",
+        trial.to_str().expect("UTF-8"),
+        "--json",
+        "--snapshot-every",
+        "0",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let recording: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON figures");
+    let untracked = recording["untracked_frames"]
+        .as_u64()
+        .expect("untracked frames");
+    let frames = recording["frames"].as_u64().expect("frames");
+    assert!(untracked > 300 && frames + untracked == 1249, "{recording}");
+    assert!(
+        pelvis(&recording) < p,
+        "pelvis {} m, all frames {p} m",
+        pelvis(&recording)
+    );
+    assert_eq!(turned["untracked_frames"], 0);
 }
 
 /// Column `name` of an OpenSim `.mot` file.

@@ -56,6 +56,15 @@ pub enum SeriesError {
     Filter(#[from] FilterError),
 }
 
+/// The rows from the first `determined` one to the last (`None`: none is): what a simulation
+/// tracks of a trial whose first and last frames the markers do not determine (a subject
+/// entering and leaving the volume).
+pub fn determined_span(determined: &[bool]) -> Option<std::ops::Range<usize>> {
+    let first = determined.iter().position(|&d| d)?;
+    let last = determined.iter().rposition(|&d| d)?;
+    Some(first..last + 1)
+}
+
 /// Postures over time: one row per frame, times strictly increasing, every value finite.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PostureSeries {
@@ -175,6 +184,14 @@ impl PostureSeries {
         self.time.push(t);
         self.q.push(q);
         Ok(())
+    }
+
+    /// Rows `range` of the series.
+    pub fn rows(&self, range: std::ops::Range<usize>) -> PostureSeries {
+        PostureSeries {
+            time: self.time[range.clone()].to_vec(),
+            q: self.q[range].to_vec(),
+        }
     }
 
     /// Number of rows.
@@ -364,6 +381,17 @@ mod tests {
     use super::*;
     use bip_model::standing;
     use std::f64::consts::{PI, TAU};
+
+    #[test]
+    fn the_determined_span_runs_from_the_first_determined_row_to_the_last() {
+        let d = [false, false, true, false, true, true, false];
+        assert_eq!(determined_span(&d), Some(2..6));
+        assert_eq!(determined_span(&[false; 3]), None);
+        let s = PostureSeries::from_rows((0..7).map(|k| (k as f64, standing()))).unwrap();
+        let span = s.rows(2..6);
+        assert_eq!(span.time, vec![2.0, 3.0, 4.0, 5.0]);
+        assert_eq!(span.q.len(), 4);
+    }
 
     fn csv(rows: &[(f64, Q)]) -> String {
         let mut s = String::from("time");

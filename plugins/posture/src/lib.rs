@@ -56,6 +56,6 @@ pub mod subject;
 pub use calibration::{Calibration, CalibrationDone, CalibrationJob};
 pub use config::{DimensionMode, SolverConfig, SolverError};
 pub use observability::{Analysis, Observability};
-pub use report::{N_SINGULAR, Posture, PostureFlags, SolveReport};
+pub use report::{N_SINGULAR, Posture, PostureFlags, SolveReport, legs_and_pelvis_determined};
 pub use solver::Solver;
 pub use subject::{MarkerNoise, Subject, SubjectError, calibrate_frames, marker_noise};

@@ -104,6 +104,17 @@ pub struct SolveReport {
     pub solve_time_us: f64,
 }
 
+/// Bits of q1..q12 (the legs) and q16..q21 (the pelvis) in [`SolveReport::null_dofs`].
+pub const LEGS_AND_PELVIS: u32 = 0x0FFF | (0x3F << 15);
+
+/// Whether a frame's markers determine its legs and pelvis, from its solver flags and
+/// [`SolveReport::null_dofs`]: not the held prediction, and none of q1..q12, q16..q21 in an
+/// unobserved direction. (Frames of a subject entering or leaving the volume with a few markers
+/// are not: their posture is the solver's prior there.)
+pub fn legs_and_pelvis_determined(flags: u32, null_dofs: u32) -> bool {
+    flags & PostureFlags::HELD_PREDICTION == 0 && null_dofs & LEGS_AND_PELVIS == 0
+}
+
 impl SolveReport {
     /// Indices (0-based) of the DOFs named in `null_dofs`.
     pub fn null_dof_indices(&self) -> impl Iterator<Item = usize> + '_ {
@@ -121,4 +132,22 @@ impl SolveReport {
 pub struct Posture {
     pub q: Q,
     pub report: SolveReport,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn legs_and_pelvis_are_determined_unless_held_or_unobserved() {
+        assert!(legs_and_pelvis_determined(0, 0));
+        // The trunk (q13..q15) unobserved does not matter; a knee (q3) or the pelvis's x (q16) does.
+        assert!(legs_and_pelvis_determined(0, 0b111 << 12));
+        assert!(!legs_and_pelvis_determined(0, 1 << 2));
+        assert!(!legs_and_pelvis_determined(0, 1 << 15));
+        assert!(!legs_and_pelvis_determined(
+            PostureFlags::HELD_PREDICTION,
+            0
+        ));
+    }
 }
