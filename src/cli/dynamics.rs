@@ -29,6 +29,9 @@ pub enum DynamicsCommand {
 pub struct InverseArgs {
     /// Posture CSV (`time,q1,…,q25`, as `solve` writes) or a recording (.c3d, .trc, .csv).
     pub input: PathBuf,
+    /// Subject file from `bipmirror calibrate`, to solve a recording with (as `solve --subject`).
+    #[arg(long, value_name = "SUBJECT.ron")]
+    pub subject: Option<PathBuf>,
     /// Output CSV: time, tau1..tau21, per foot grf and cop, res_fx..res_mz, zmp_x, zmp_z.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -56,7 +59,7 @@ pub fn run(a: DynamicsArgs) -> CliResult {
 
 fn run_inverse(a: InverseArgs) -> CliResult {
     let model = Model::bip2000();
-    let (series, _) = load_postures(&a.input)?;
+    let (series, _) = load_postures(&a.input, a.subject.as_deref())?;
     let cfg = InverseConfig {
         cutoff_hz: a.cutoff,
         mu: a.mu,
@@ -94,13 +97,17 @@ fn run_inverse(a: InverseArgs) -> CliResult {
 /// our `.mot`) read as it is, any other recording solved with `solve`'s defaults, with whether
 /// the markers of each frame determine its legs and pelvis
 /// ([`bip_posture::legs_and_pelvis_determined`]; `None` for a posture file, which does not
-/// say). Errors are one line naming the file (and the row).
-pub fn load_postures(path: &Path) -> Result<(PostureSeries, Option<Vec<bool>>), CliError> {
+/// say); a recording with `subject`'s dimensions and marker offsets (`solve --subject`). Errors
+/// are one line naming the file (and the row).
+pub fn load_postures(
+    path: &Path,
+    subject: Option<&Path>,
+) -> Result<(PostureSeries, Option<Vec<bool>>), CliError> {
     if let Some(series) = crate::pipeline::postures::read(path, &bip_model::Model::bip2000())? {
         return Ok((series, None));
     }
     let named = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let (time, q, determined) = super::solve::solve_recording(path)?;
+    let (time, q, determined) = super::solve::solve_recording(path, subject)?;
     let series = PostureSeries::from_rows(time.into_iter().zip(q)).map_err(|e| named(&e))?;
     Ok((series, Some(determined)))
 }

@@ -298,19 +298,26 @@ fn solve_all(
     Ok((input, solver, postures, markers))
 }
 
-/// The postures of a recording solved with `solve`'s default settings (as `time`, q rows), for
-/// the commands that take "a posture CSV or any recording".
+/// The postures of a recording solved with `solve`'s default settings (as `time`, q rows), and
+/// whether each frame's markers determine its legs and pelvis, for the commands that take "a
+/// posture CSV or any recording"; with `subject`, as `solve --subject` does.
 pub fn solve_recording(
     path: &Path,
+    subject: Option<&Path>,
 ) -> Result<(Vec<f64>, Vec<Q>, Vec<bool>), Box<dyn std::error::Error>> {
     use clap::{Args, FromArgMatches};
-    let matches = SolveArgs::augment_args(clap::Command::new("solve")).try_get_matches_from([
+    let mut argv = vec![
         OsStr::new("solve"),
         path.as_os_str(),
         OsStr::new("-o"),
         OsStr::new("unused.csv"),
         OsStr::new("--json"),
-    ])?;
+    ];
+    if let Some(s) = subject {
+        argv.extend([OsStr::new("--subject"), s.as_os_str()]);
+    }
+    let matches =
+        SolveArgs::augment_args(clap::Command::new("solve")).try_get_matches_from(argv)?;
     let a = SolveArgs::from_arg_matches(&matches)?;
     let (input, _, postures, _) = solve_all(&a, &Model::bip2000())?;
     Ok((

@@ -399,6 +399,29 @@ fn subject01_contacts_follow_its_force_plates() {
         let r = correlation(&theirs, &mine);
         assert!(r >= 0.95, "{plate}: vertical force correlation {r:.3}");
     }
+
+    // `simulate` solves the walk itself with the subject file as `solve --subject` did: the
+    // same postures, so the same tracking, within the 1 cm.
+    let tracking = |input: &str, subject: bool| -> serde_json::Value {
+        let mut args = vec!["simulate", input, "--json", "--snapshot-every", "0"];
+        let s01 = path("s01.ron");
+        if subject {
+            args.extend(["--subject", s01.as_str()]);
+        }
+        let out = bipmirror(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        j["tracking"].clone()
+    };
+    let walk = arg(trial.join("subject01_walk1.trc"));
+    let solved_here = tracking(&walk, true);
+    assert_eq!(solved_here, tracking(&path("walk.csv"), false));
+    let pelvis = solved_here["pelvis_rms_m"].as_f64().expect("pelvis RMS");
+    assert!(pelvis <= 0.01, "pelvis {pelvis} m");
 }
 
 /// A CSV marker table (model axes, metres) with these labels and two frames.
