@@ -36,6 +36,19 @@ use crate::rnea::{InverseDynamics, NV};
 /// Sole corner tags, right foot then left (T01–T04, T11–T14).
 pub const CORNER_TAGS: [&str; 8] = ["T01", "T02", "T03", "T04", "T11", "T12", "T13", "T14"];
 
+/// The sole corners of `model` ([`CORNER_TAGS`], right foot first); `Err` names a missing tag.
+pub fn corner_points(model: &Model) -> Result<[BodyPoint; 8], ContactError> {
+    let mut corners = [model.tag_point(0); 8];
+    for (c, name) in corners.iter_mut().zip(CORNER_TAGS) {
+        *c = model.tag_point(
+            model
+                .tag_index(name)
+                .ok_or(ContactError::MissingTag(name))?,
+        );
+    }
+    Ok(corners)
+}
+
 /// Edges of each corner's friction pyramid.
 const EDGES: usize = 4;
 
@@ -193,14 +206,7 @@ impl ContactSolver {
                 return Err(ContactError::BadSetting { name, value });
             }
         }
-        let mut corners = [model.tag_point(0); 8];
-        for (c, name) in corners.iter_mut().zip(CORNER_TAGS) {
-            *c = model.tag_point(
-                model
-                    .tag_index(name)
-                    .ok_or(ContactError::MissingTag(name))?,
-            );
-        }
+        let corners = corner_points(model)?;
         let t = cfg.mu / std::f64::consts::SQRT_2;
         Ok(Self {
             id: InverseDynamics::new(model),

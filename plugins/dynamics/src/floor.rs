@@ -23,9 +23,8 @@
 use bip_model::{BodyPoint, Model, NQ, Q};
 use nalgebra::{Matrix2, Point3, Vector2};
 
-use crate::contact::{CORNER_TAGS, ContactError};
+use crate::contact::{ContactError, corner_points};
 use crate::ground::Ground;
-use crate::rnea::NV;
 use crate::series::{Motion, PostureSeries, SeriesError};
 
 /// Largest change of an ankle angle [rad] (30°).
@@ -132,7 +131,7 @@ fn turned_out_of_floor(
         // The turns the low-passed postures need, added to the postures they came from (held
         // rows stay held) and low-passed with them: the rates follow the turned angles.
         for (k, (after, before)) in turned.iter().zip(&motion.q).enumerate() {
-            if k > 0 && series.q[k][..NV] == series.q[k - 1][..NV] {
+            if series.is_held(k) {
                 lifted.q[k] = lifted.q[k - 1];
                 continue;
             }
@@ -166,18 +165,10 @@ struct FloorTurner<'a> {
 
 impl<'a> FloorTurner<'a> {
     fn new(model: &'a Model, ground: &'a Ground) -> Result<Self, ContactError> {
-        let mut corners = [model.tag_point(0); 8];
-        for (c, name) in corners.iter_mut().zip(CORNER_TAGS) {
-            *c = model.tag_point(
-                model
-                    .tag_index(name)
-                    .ok_or(ContactError::MissingTag(name))?,
-            );
-        }
         Ok(Self {
             model,
             ground,
-            corners,
+            corners: corner_points(model)?,
             data: model.new_data(),
         })
     }
@@ -293,14 +284,11 @@ mod tests {
         let series = PostureSeries::from_rows([(0.0, q), (0.01, standing())]).unwrap();
         let ground = Ground::default();
         let mut data = model.new_data();
-        let feet: Vec<_> = CORNER_TAGS[..4]
-            .iter()
-            .map(|n| model.tag_point(model.tag_index(n).unwrap()))
-            .collect();
-        let before = depth(&model, &mut data, &series.q[0], &feet, 0.0);
+        let feet = &corner_points(&model).unwrap()[..4];
+        let before = depth(&model, &mut data, &series.q[0], feet, 0.0);
         assert!(before > 0.01, "the pitch puts a corner {before} m deep");
         let (out, fix) = feet_out_of_floor(&model, &series, &ground).unwrap();
-        let after = depth(&model, &mut data, &out.q[0], &feet, 0.0);
+        let after = depth(&model, &mut data, &out.q[0], feet, 0.0);
         assert!(after < 2.0 * TOLERANCE_M, "still {after} m deep");
         assert!(out.q[0][1].abs() < 0.02, "ankle pitch {}", out.q[0][1]);
         assert_eq!(out.q[1], series.q[1], "a flat posture is not changed");

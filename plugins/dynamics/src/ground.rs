@@ -23,7 +23,7 @@
 use bip_model::{BodyPoint, Model, NQ};
 use nalgebra::Point3;
 
-use crate::contact::{CORNER_TAGS, ContactError};
+use crate::contact::{ContactError, corner_points};
 use crate::rnea::NV;
 use crate::series::Motion;
 
@@ -49,14 +49,7 @@ pub struct Ground {
 impl Ground {
     /// The ground of `motion` (module doc); `Err` when the model lacks a sole corner tag.
     pub fn estimate(model: &Model, motion: &Motion) -> Result<Self, ContactError> {
-        let mut corners = [model.tag_point(0); 8];
-        for (c, name) in corners.iter_mut().zip(CORNER_TAGS) {
-            *c = model.tag_point(
-                model
-                    .tag_index(name)
-                    .ok_or(ContactError::MissingTag(name))?,
-            );
-        }
+        let corners = corner_points(model)?;
         let mut data = model.new_data();
         let n = motion.q.len();
         let (mut heights, mut vx, mut vz) = (

@@ -186,6 +186,11 @@ impl PostureSeries {
         Ok(())
     }
 
+    /// Row `k` repeats the previous row's q1..q21 bit for bit: a held frame (module doc).
+    pub fn is_held(&self, k: usize) -> bool {
+        k > 0 && self.q[k][..NV] == self.q[k - 1][..NV]
+    }
+
     /// Rows `range` of the series.
     pub fn rows(&self, range: std::ops::Range<usize>) -> PostureSeries {
         PostureSeries {
@@ -233,10 +238,7 @@ impl PostureSeries {
             *d = median(self.q.iter().map(|q| q[DIMS_START + k]).collect()).unwrap_or(0.0);
         }
         let unwrapped = self.unwrapped();
-        let held: Vec<bool> = (0..n)
-            .map(|k| k > 0 && self.q[k][..NV] == self.q[k - 1][..NV])
-            .collect();
-        let samples: Vec<usize> = (0..n).filter(|&k| !held[k]).collect();
+        let samples: Vec<usize> = (0..n).filter(|&k| !self.is_held(k)).collect();
 
         let mut m = Motion {
             time: self.time.clone(),
