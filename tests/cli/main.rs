@@ -165,7 +165,14 @@ fn simulate_starts_again_after_a_gap_in_the_postures() {
 /// Writes `text` to `path` and returns `simulate PATH --json`'s figures (it must succeed).
 fn simulate_json(path: &Path, text: &str) -> serde_json::Value {
     std::fs::write(path, text).expect("write the input");
-    let out = bipmirror(&["simulate", path.to_str().expect("UTF-8"), "--json"]);
+    simulate_figures(path.to_str().expect("UTF-8"), &[])
+}
+
+/// `simulate INPUT --json [extra]`'s figures (it must succeed).
+fn simulate_figures(input: &str, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["simulate", input, "--json"];
+    args.extend_from_slice(extra);
+    let out = bipmirror(&args);
     assert!(
         out.status.success(),
         "{}",
@@ -217,19 +224,9 @@ fn simulate_turns_the_feet_of_a_real_trial_out_of_the_floor() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let figures = |extra: &[&str]| -> serde_json::Value {
-        let mut args = vec!["simulate", postures, "--json", "--snapshot-every", "0"];
-        args.extend_from_slice(extra);
-        let out = bipmirror(&args);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).expect("JSON figures")
-    };
-    let turned = figures(&[]);
-    let as_given = figures(&["--feet-as-given"]);
+    let quick = ["--snapshot-every", "0"];
+    let turned = simulate_figures(postures, &quick);
+    let as_given = simulate_figures(postures, &["--snapshot-every", "0", "--feet-as-given"]);
     let pelvis = |j: &serde_json::Value| j["tracking"]["pelvis_rms_m"].as_f64().expect("RMS");
     let (p, p0) = (pelvis(&turned), pelvis(&as_given));
     assert!(turned["fell_at_s"].is_null(), "{turned}");
@@ -247,19 +244,7 @@ fn simulate_turns_the_feet_of_a_real_trial_out_of_the_floor() {
     // The recording itself, solved by `simulate`: only the frames whose markers determine the
     // legs and pelvis are simulated (the subject entering and leaving the volume, with 1–23 of
     // its 44 markers, is not), which a posture file cannot say.
-    let out = bipmirror(&[
-        "simulate",
-        trial.to_str().expect("UTF-8"),
-        "--json",
-        "--snapshot-every",
-        "0",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let recording: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON figures");
+    let recording = simulate_figures(trial.to_str().expect("UTF-8"), &quick);
     let untracked = recording["untracked_frames"]
         .as_u64()
         .expect("untracked frames");
@@ -402,24 +387,14 @@ fn subject01_contacts_follow_its_force_plates() {
 
     // `simulate` solves the walk itself with the subject file as `solve --subject` did: the
     // same postures, so the same tracking, within the 1 cm.
-    let tracking = |input: &str, subject: bool| -> serde_json::Value {
-        let mut args = vec!["simulate", input, "--json", "--snapshot-every", "0"];
-        let s01 = path("s01.ron");
-        if subject {
-            args.extend(["--subject", s01.as_str()]);
-        }
-        let out = bipmirror(&args);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-        j["tracking"].clone()
-    };
+    let s01 = path("s01.ron");
+    let tracking = |input: &str, extra: &[&str]| simulate_figures(input, extra)["tracking"].clone();
     let walk = arg(trial.join("subject01_walk1.trc"));
-    let solved_here = tracking(&walk, true);
-    assert_eq!(solved_here, tracking(&path("walk.csv"), false));
+    let solved_here = tracking(&walk, &["--subject", &s01, "--snapshot-every", "0"]);
+    assert_eq!(
+        solved_here,
+        tracking(&path("walk.csv"), &["--snapshot-every", "0"])
+    );
     let pelvis = solved_here["pelvis_rms_m"].as_f64().expect("pelvis RMS");
     assert!(pelvis <= 0.01, "pelvis {pelvis} m");
 }
