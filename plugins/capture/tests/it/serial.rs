@@ -337,9 +337,28 @@ fn hang_up_reconnects_through_the_link() {
     );
     assert_eq!(std::path::Path::new(&path), link);
     let before = emu.path();
+    // While unplugged the link is gone, never left naming the freed pty (a pty opened meanwhile
+    // by anything else on the machine would take its number, and the driver would open that).
+    let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let watcher = {
+        let (link, done) = (link.clone(), done.clone());
+        std::thread::spawn(move || {
+            let mut dangling = 0;
+            while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                let is_link = std::fs::symlink_metadata(&link).is_ok();
+                if is_link && std::fs::metadata(&link).is_err() {
+                    dangling += 1;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            dangling
+        })
+    };
     let tracker = Tracker::connect(&path, &driver(&emu)).expect("connect");
     let got = take(&tracker, 200, Duration::from_secs(20));
     let s = tracker.stop();
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    assert_eq!(watcher.join().expect("watcher"), 0, "times the link named no pty");
     assert_eq!(got.len(), 200, "{s:?}");
     assert_eq!(s.reconnects, 1, "{s:?}");
     assert_ne!(emu.path(), before, "a new pty was offered");

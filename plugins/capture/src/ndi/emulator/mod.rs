@@ -7,9 +7,10 @@
 //!
 //! A serial BREAK reaches a UART as a NUL byte (default termios), so a received `0x00` resets
 //! the device; on a pty, where a BREAK does not travel, [`EmulatorHandle::reset_op`] is the
-//! out-of-band equivalent. Hang-up on a pty: both ends are closed, and after a short "unplugged"
-//! time a new pty is opened and the symbolic link given in [`EmulatorConfig::link`] is pointed
-//! at it, as udev does with `/dev/serial/by-id/...` when a USB adapter comes back.
+//! out-of-band equivalent. Hang-up on a pty: the symbolic link given in [`EmulatorConfig::link`]
+//! is removed and both ends are closed; after a short "unplugged" time a new pty is opened and
+//! the link pointed at it, as udev does with `/dev/serial/by-id/...` when a USB adapter goes and
+//! comes back.
 
 pub mod device;
 pub mod faults;
@@ -336,6 +337,12 @@ fn run(mut end: Endpoint, cfg: EmulatorConfig, shared: &Shared) -> Result<(), Em
                         }
                         After::HangUp => {
                             if let Endpoint::Pty { .. } = end {
+                                // Unplugged: the link goes first, as udev removes a by-id link.
+                                // Left in place it would name a freed pty number, which the
+                                // next pty opened on this machine (another program's) takes.
+                                if let Some(link) = &link {
+                                    let _ = std::fs::remove_file(link);
+                                }
                                 drop(end);
                                 std::thread::sleep(unplugged_for);
                                 let (master, slave, path) = open_pty(link.as_ref())?;
