@@ -358,7 +358,11 @@ fn hang_up_reconnects_through_the_link() {
     let got = take(&tracker, 200, Duration::from_secs(20));
     let s = tracker.stop();
     done.store(true, std::sync::atomic::Ordering::Relaxed);
-    assert_eq!(watcher.join().expect("watcher"), 0, "times the link named no pty");
+    assert_eq!(
+        watcher.join().expect("watcher"),
+        0,
+        "times the link named no pty"
+    );
     assert_eq!(got.len(), 200, "{s:?}");
     assert_eq!(s.reconnects, 1, "{s:?}");
     assert_ne!(emu.path(), before, "a new pty was offered");
