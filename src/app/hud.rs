@@ -259,6 +259,9 @@ fn session_section(
                 if let Some(e) = s.failure() {
                     ui.colored_label(egui::Color32::LIGHT_RED, e);
                 }
+                for note in s.notes() {
+                    ui.colored_label(egui::Color32::YELLOW, note);
+                }
             }
             if let Some(e) = &r.error {
                 ui.colored_label(egui::Color32::LIGHT_RED, e);

@@ -459,6 +459,7 @@ pub fn resolve_replay(world: &mut World) {
     let plan = RecordingPlan {
         markers: options.markers,
         subject: options.subject,
+        offsets_as_given: false,
         cfg: model.cfg,
     };
     let ready = match replay.frames.first() {

@@ -3,7 +3,9 @@
 //! `.mot` (named coordinates, degrees for angles, then the clinical angles), with a summary or
 //! `--json` statistics (per-marker residuals and outliers included). The marker set is
 //! detected from the labels unless named; a subject file (`calibrate`) gives the dimensions and
-//! offsets, else they are calibrated on a window chosen over the recording. Solve-time
+//! offsets (the markers of segments whose layout in the recording differs from the subject's
+//! are placed again on it, unless `--subject-offsets-as-given`), else they are calibrated on a
+//! window chosen over the recording. Solve-time
 //! percentiles come from the pipeline's [`Histogram`] (one definition for the whole program);
 //! `--report DIR` compares the angles with a reference ([`super::validation`]).
 
@@ -19,7 +21,7 @@ use bip_capture::synthetic::{Subject, SubjectConfig};
 use bip_model::{DIMS_START, LimitSet, MarkerSet, Model, NQ, Q, is_angle};
 use bip_posture::angles::difference;
 use bip_posture::clinical::mot_text;
-use bip_posture::{DimensionMode, Posture, Solver, SolverConfig};
+use bip_posture::{DimensionMode, Posture, ReplacedSegment, Solver, SolverConfig};
 
 use crate::pipeline::histogram::Histogram;
 use crate::pipeline::recording::{RecordingPlan, RecordingSolver, choose_set};
@@ -50,6 +52,10 @@ pub struct SolveArgs {
     /// unless --markers names one).
     #[arg(long, value_name = "SUBJECT.ron")]
     pub subject: Option<PathBuf>,
+    /// Keep the subject's marker offsets as given: do not place again on the recording the
+    /// markers of segments whose layout in it differs from the subject's.
+    #[arg(long, requires = "subject")]
+    pub subject_offsets_as_given: bool,
     /// Body dimensions: estimated on every frame, or calibrated once on the first frames.
     #[arg(long, value_enum, default_value_t = DimsArg::Calibrated)]
     pub dims: DimsArg,
@@ -129,6 +135,8 @@ struct Stats {
     calibration_rms_m: Option<f64>,
     /// Why the calibration should not be trusted (empty: trusted or no calibration).
     calibration_warnings: Vec<String>,
+    /// With --subject: the segments whose markers were placed again on the recording.
+    replaced_markers: Vec<ReplacedSegment>,
     /// Per marker of the set: frames used, residual RMS and max, frames dropped as outlier.
     markers: Vec<MarkerStats>,
     /// Synthetic input only: RMS error of the joint and pelvis angles against the truth.
@@ -159,7 +167,7 @@ struct Input {
 
 pub fn run(a: SolveArgs) -> CliResult {
     let model = Model::bip2000();
-    let (input, solver, postures, markers) = solve_all(&a, &model)?;
+    let (input, solver, postures, markers, replaced) = solve_all(&a, &model)?;
 
     let outputs = output_paths(&a.output);
     for path in &outputs {
@@ -176,7 +184,7 @@ pub fn run(a: SolveArgs) -> CliResult {
         };
         std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
-    let mut stats = statistics(&solver, &input, &postures, markers, outputs);
+    let mut stats = statistics(&solver, &input, &postures, markers, replaced, outputs);
     if let Some(dir) = &a.report {
         let path = a
             .input
@@ -213,12 +221,19 @@ pub fn run(a: SolveArgs) -> CliResult {
     Ok(())
 }
 
+/// What [`solve_all`] returns.
+type Solved = (
+    Input,
+    Solver,
+    Vec<Posture>,
+    Vec<MarkerStats>,
+    Vec<ReplacedSegment>,
+);
+
 /// Solves every frame of the input of `a` (calibrating first when asked): the frames, the
-/// solver after the last frame, one posture per frame and each marker's residual statistics.
-fn solve_all(
-    a: &SolveArgs,
-    model: &Arc<Model>,
-) -> Result<(Input, Solver, Vec<Posture>, Vec<MarkerStats>), Box<dyn std::error::Error>> {
+/// solver after the last frame, one posture per frame, each marker's residual statistics and
+/// the segments whose markers were placed again.
+fn solve_all(a: &SolveArgs, model: &Arc<Model>) -> Result<Solved, Box<dyn std::error::Error>> {
     let subject = a
         .subject
         .as_deref()
@@ -237,18 +252,20 @@ fn solve_all(
     let plan = RecordingPlan {
         markers,
         subject,
+        offsets_as_given: a.subject_offsets_as_given,
         cfg: solver_config(a, input.frames.len())?,
     };
     let mut ready = RecordingSolver::new(model, &plan, &input.labels)?;
+    // Offline, the calibration comes first, on a window chosen over the whole recording;
+    // then every frame is solved with it.
+    ready.calibrate(&input.frames)?;
     if !a.json {
         for note in &ready.notes {
             eprintln!("note: {note}");
         }
     }
-    // Offline, the calibration comes first, on a window chosen over the whole recording;
-    // then every frame is solved with it.
-    ready.calibrate(&input.frames)?;
     let set = ready.set().clone();
+    let replaced = std::mem::take(&mut ready.replaced);
     let mut solver = ready.into_solver();
 
     let bar = if a.json {
@@ -295,7 +312,7 @@ fn solve_all(
             outlier_frames: outliers,
         })
         .collect();
-    Ok((input, solver, postures, markers))
+    Ok((input, solver, postures, markers, replaced))
 }
 
 /// The postures of a recording solved with `solve`'s default settings (as `time`, q rows), and
@@ -319,7 +336,7 @@ pub fn solve_recording(
     let matches =
         SolveArgs::augment_args(clap::Command::new("solve")).try_get_matches_from(argv)?;
     let a = SolveArgs::from_arg_matches(&matches)?;
-    let (input, _, postures, _) = solve_all(&a, &Model::bip2000())?;
+    let (input, _, postures, _, _) = solve_all(&a, &Model::bip2000())?;
     Ok((
         input.frames.iter().map(|f| f.time).collect(),
         postures.iter().map(|p| p.q).collect(),
@@ -447,6 +464,7 @@ fn statistics(
     input: &Input,
     postures: &[Posture],
     markers: Vec<MarkerStats>,
+    replaced_markers: Vec<ReplacedSegment>,
     outputs: Vec<PathBuf>,
 ) -> Stats {
     let mut times = Histogram::default();
@@ -521,6 +539,7 @@ fn statistics(
             .calibration()
             .map(|c| c.warnings.clone())
             .unwrap_or_default(),
+        replaced_markers,
         markers,
         truth_angle_rms_deg,
         validation: None,

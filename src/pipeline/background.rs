@@ -20,6 +20,7 @@ pub struct BackgroundSolve {
     cancel: Arc<AtomicBool>,
     calibrating: Arc<AtomicBool>,
     failure: Arc<Mutex<Option<String>>>,
+    notes: Arc<Mutex<Vec<String>>>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -30,17 +31,21 @@ impl BackgroundSolve {
         let cancel = Arc::new(AtomicBool::new(false));
         let calibrating = Arc::new(AtomicBool::new(true));
         let failure = Arc::new(Mutex::new(None));
+        let notes = Arc::new(Mutex::new(Vec::new()));
         let total = frames.len();
-        let (d, c, cal, fail) = (
+        let (d, c, cal, fail, n) = (
             done.clone(),
             cancel.clone(),
             calibrating.clone(),
             failure.clone(),
+            notes.clone(),
         );
         let thread = std::thread::Builder::new()
             .name("background-solve".into())
             .spawn(move || {
+                let before = ready.notes.len();
                 let calibrated = ready.calibrate(&frames);
+                *n.lock().unwrap_or_else(PoisonError::into_inner) = ready.notes[before..].to_vec();
                 cal.store(false, Ordering::Relaxed);
                 if let Err(e) = calibrated {
                     *fail.lock().unwrap_or_else(PoisonError::into_inner) =
@@ -63,6 +68,7 @@ impl BackgroundSolve {
             cancel,
             calibrating,
             failure,
+            notes,
             thread: Some(thread),
         })
     }
@@ -75,6 +81,15 @@ impl BackgroundSolve {
     /// Why solving stopped before the end, if it did.
     pub fn failure(&self) -> Option<String> {
         self.failure
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
+
+    /// What the calibration added to the recording's notes (segments whose markers it placed
+    /// again), once it has run.
+    pub fn notes(&self) -> Vec<String> {
+        self.notes
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
             .clone()

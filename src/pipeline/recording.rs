@@ -1,14 +1,20 @@
 //! A solver made ready for a whole recording, as `solve` and the window's replay both need it:
 //! the marker set (named, the subject file's, or detected from the labels), the subject's
 //! offsets and dimensions, or else a calibration of the dimensions (and of the skin markers'
-//! offsets) on a window chosen over the recording. Choosing the set is quick and says at once
-//! why a recording does not fit; the calibration solves the recording once and runs where the
-//! caller wants it (the window does it on its background thread).
+//! offsets) on a window chosen over the recording. With a subject, the recording's marker
+//! layout is checked against the subject's first, and the markers of the segments worn
+//! otherwise are placed again on the recording, the subject's dimensions held
+//! ([`bip_posture::layout`]; unless [`RecordingPlan::offsets_as_given`]). Choosing the set is
+//! quick and says at once why a recording does not fit; the calibration solves the recording
+//! once and runs where the caller wants it (the window does it on its background thread).
 
 use bip_capture::MarkerFrame;
 use bip_model::{MarkerSet, Model, SetMatch};
 use bip_posture::calibration::user_markers;
-use bip_posture::{DimensionMode, Solver, SolverConfig, SolverError, Subject, calibrate_frames};
+use bip_posture::{
+    DimensionMode, ReplacedSegment, Solver, SolverConfig, SolverError, Subject, calibrate_frames,
+    replace_markers,
+};
 use std::sync::Arc;
 
 /// How a recording is to be solved.
@@ -18,6 +24,9 @@ pub struct RecordingPlan {
     pub markers: Option<String>,
     /// Dimensions and marker offsets from `bipmirror calibrate`.
     pub subject: Option<Subject>,
+    /// Keep the subject's offsets as given, even on segments whose layout in the recording
+    /// differs.
+    pub offsets_as_given: bool,
     pub cfg: SolverConfig,
 }
 
@@ -85,6 +94,9 @@ pub struct RecordingSolver {
     set: MarkerSet,
     cfg: SolverConfig,
     subject_dims: Option<[f64; 4]>,
+    offsets_as_given: bool,
+    /// The segments whose markers [`Self::calibrate`] placed again on the recording.
+    pub replaced: Vec<ReplacedSegment>,
     /// Which markers of the set the recording has, lacks, and which labels it does not use.
     pub matching: SetMatch,
     /// Things the user should know (subject markers the set lacks, …), one line each.
@@ -115,6 +127,8 @@ impl RecordingSolver {
             set,
             cfg: plan.cfg,
             subject_dims: plan.subject.as_ref().map(|s| s.dims),
+            offsets_as_given: plan.offsets_as_given,
+            replaced: Vec::new(),
             notes: note.into_iter().collect(),
         })
     }
@@ -123,12 +137,33 @@ impl RecordingSolver {
         &self.set
     }
 
-    /// What comes before solving `frames`: the subject's dimensions fixed, or (dimensions
-    /// calibrated) a calibration on a window chosen over them, skin markers' offsets included.
-    /// With free dimensions, nothing.
+    /// What comes before solving `frames`: the subject's dimensions fixed and the markers of the
+    /// segments whose layout differs placed again (a note each; if that fit fails, a note and
+    /// the subject's offsets), or (dimensions calibrated) a calibration on a window chosen over
+    /// them, skin markers' offsets included. With free dimensions, nothing.
     pub fn calibrate(&mut self, frames: &[MarkerFrame]) -> Result<(), SolverError> {
         if let Some(dims) = self.subject_dims {
             self.solver.fix_dims(dims);
+            if self.offsets_as_given {
+                return Ok(());
+            }
+            // The calibration's window, the default one with free dimensions.
+            let window_frames = match (self.cfg.dims, DimensionMode::default()) {
+                (DimensionMode::Calibrated { window_frames }, _)
+                | (_, DimensionMode::Calibrated { window_frames }) => window_frames,
+                (DimensionMode::Free, DimensionMode::Free) => frames.len(),
+            };
+            match replace_markers(&self.model, &self.set, &self.cfg, frames, window_frames, dims) {
+                Ok(None) => {}
+                Ok(Some(r)) => {
+                    self.notes.extend(r.segments.iter().map(ReplacedSegment::note));
+                    self.replaced = r.segments;
+                    self.solver.apply_calibration(r.calibration);
+                }
+                Err(e) => self.notes.push(format!(
+                    "the subject's offsets are kept: placing the markers of the segments worn otherwise failed ({e})"
+                )),
+            }
         } else if let DimensionMode::Calibrated { window_frames } = self.cfg.dims {
             let cfg = SolverConfig {
                 calibrate_offsets: self.cfg.calibrate_offsets

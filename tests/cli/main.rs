@@ -294,6 +294,7 @@ fn subject01_contacts_follow_its_force_plates() {
     let dir = tempfile::tempdir().expect("temp dir");
     let path = |name: &str| dir.path().join(name).to_str().expect("UTF-8").to_string();
     let arg = |p: std::path::PathBuf| p.to_str().expect("UTF-8").to_string();
+    let (s01, scratch) = (path("s01.ron"), path("scratch.mot"));
     for args in [
         vec![
             "calibrate".to_string(),
@@ -318,6 +319,49 @@ fn subject01_contacts_follow_its_force_plates() {
             String::from_utf8_lossy(&out.stderr)
         );
     }
+    // The acromia sit 78 mm further apart walking than in the static trial: the trunk's
+    // markers are placed again on the walk (and said so), unless the offsets are kept as given,
+    // when `R.Acromium` is dropped on every frame and `L.Acromium` is 42 mm off.
+    let walk = arg(trial.join("subject01_walk1.trc"));
+    let solved = |extra: &[&str]| {
+        let mut args = vec!["solve", &walk, "--subject", &s01, "-o", &scratch, "--json"];
+        args.extend(extra);
+        let out = bipmirror(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        let marker = |label: &str| {
+            let m = j["markers"]
+                .as_array()
+                .expect("markers")
+                .iter()
+                .find(|m| m["label"] == label);
+            let m = m.expect("a marker of the set");
+            (
+                m["frames_used"].as_u64().expect("frames"),
+                m["residual_max_m"].as_f64().expect("max"),
+            )
+        };
+        let replaced: Vec<String> = j["replaced_markers"]
+            .as_array()
+            .expect("replaced_markers")
+            .iter()
+            .map(|r| r["segment"].as_str().expect("segment").to_string())
+            .collect();
+        (replaced, marker("R.Acromium"), marker("L.Acromium"))
+    };
+    let (replaced, right, left) = solved(&[]);
+    assert_eq!(replaced, ["trunk"]);
+    assert!(
+        right.0 == 151 && right.1 < 0.015 && left.1 < 0.015,
+        "{right:?} {left:?}"
+    );
+    let (replaced, right, left) = solved(&["--subject-offsets-as-given"]);
+    assert!(replaced.is_empty());
+    assert!(right.0 == 0 && left.1 > 0.04, "{right:?} {left:?}");
     let out = bipmirror(&[
         "dynamics",
         "inverse",
@@ -387,9 +431,7 @@ fn subject01_contacts_follow_its_force_plates() {
 
     // `simulate` solves the walk itself with the subject file as `solve --subject` did: the
     // same postures, so the same tracking, within the 1 cm.
-    let s01 = path("s01.ron");
     let tracking = |input: &str, extra: &[&str]| simulate_figures(input, extra)["tracking"].clone();
-    let walk = arg(trial.join("subject01_walk1.trc"));
     let solved_here = tracking(&walk, &["--subject", &s01, "--snapshot-every", "0"]);
     assert_eq!(
         solved_here,

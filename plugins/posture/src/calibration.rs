@@ -12,7 +12,10 @@
 //! cannot decide: each offset is pulled toward zero with the weight (σ/placement_sd)², σ =
 //! [`RESIDUAL_SD_M`] the expected skin-marker residual, so a bony landmark (1 cm) moves less
 //! than a cluster marker (4 cm) and a gauge freedom (an offset the pose or a dimension can
-//! absorb) stays pinned; the dimensions are held weakly toward an adult's ([`DIMS_PRIOR`]). The
+//! absorb) stays pinned; the dimensions are held weakly toward an adult's ([`DIMS_PRIOR`]). With
+//! [`Problem::held_dims`] the dimensions are not unknowns at all (a calibrated subject's, when
+//! only some markers are placed again: [`crate::layout`]): the shared parameters are the
+//! offsets alone, the dimensions stay exactly as given and their reported deviation is zero. The
 //! result says how well it is determined: the posterior standard deviation of each dimension
 //! and the condition number of the shared normal matrix, each marker's residual, and warnings
 //! (poorly determined, at a bound, implausible proportions, large residuals) that make it
@@ -118,6 +121,7 @@ impl CalibrationJob {
                 .map(|&i| (RESIDUAL_SD_M / self.placement_sd[i]).powi(2))
                 .collect(),
             offset_markers: &self.offset_markers,
+            held_dims: None,
             window: &self.window,
         };
         let result = calibrate(&problem, &self.bounds, &self.cfg);
@@ -192,7 +196,8 @@ pub fn user_markers(model: &Model, points: &[BodyPoint]) -> Vec<usize> {
         .collect()
 }
 
-/// Shared parameters: dimensions, then three offset coordinates per calibrated marker.
+/// Shared parameters: dimensions (unknowns unless held), then three offset coordinates per
+/// calibrated marker.
 struct Shared {
     dims: [f64; 4],
     offsets: Vec<Vector3<f64>>,
@@ -208,6 +213,8 @@ pub struct Problem<'a> {
     /// Markers whose offsets are calibrated, and the prior weight of each.
     pub offset_markers: &'a [usize],
     pub offset_ridge: Vec<f64>,
+    /// `Some`: the dimensions are held at these values (no unknowns, no prior); `None`: fitted.
+    pub held_dims: Option<[f64; 4]>,
     pub window: &'a Window,
 }
 
@@ -219,8 +226,13 @@ struct FrameBlock {
 }
 
 impl Problem<'_> {
+    /// Dimensions among the shared unknowns (0 when held, else 4): the first offset's index.
+    fn n_dims(&self) -> usize {
+        if self.held_dims.is_some() { 0 } else { 4 }
+    }
+
     fn n_shared(&self) -> usize {
-        4 + 3 * self.offset_markers.len()
+        self.n_dims() + 3 * self.offset_markers.len()
     }
 
     fn points(&self, shared: &Shared) -> Vec<BodyPoint> {
@@ -262,7 +274,7 @@ impl Problem<'_> {
             .zip(&self.offset_ridge)
             .map(|(o, w)| w * o.norm_squared())
             .sum();
-        let dims: f64 = (0..4)
+        let dims: f64 = (0..self.n_dims())
             .map(|d| ((shared.dims[d] - DIMS_PRIOR[d].0) / DIMS_PRIOR[d].1).powi(2))
             .sum();
         self.cost(poses, shared).0 + 0.5 * (ridge + DIMS_PRIOR_WEIGHT * dims)
@@ -274,7 +286,7 @@ impl Problem<'_> {
         poses: &[Q],
         shared: &Shared,
     ) -> (Vec<FrameBlock>, DMatrix<f64>, DVector<f64>) {
-        let ns = self.n_shared();
+        let (nd, ns) = (self.n_dims(), self.n_shared());
         let pts = self.points(shared);
         let mut data = self.model.new_data();
         let mut pos = vec![Point3::origin(); pts.len()];
@@ -283,11 +295,11 @@ impl Problem<'_> {
         let mut es = DVector::zeros(ns);
         for (k, s) in shared.offsets.iter().enumerate() {
             for c in 0..3 {
-                v[(4 + 3 * k + c, 4 + 3 * k + c)] += self.offset_ridge[k];
-                es[4 + 3 * k + c] += self.offset_ridge[k] * s[c];
+                v[(nd + 3 * k + c, nd + 3 * k + c)] += self.offset_ridge[k];
+                es[nd + 3 * k + c] += self.offset_ridge[k] * s[c];
             }
         }
-        for d in 0..4 {
+        for d in 0..nd {
             let w = DIMS_PRIOR_WEIGHT / DIMS_PRIOR[d].1.powi(2);
             v[(d, d)] += w;
             es[d] += w * (shared.dims[d] - DIMS_PRIOR[d].0);
@@ -318,12 +330,12 @@ impl Problem<'_> {
                     let row = &jac[3 * i + c];
                     let a = SVector::<f64, NP>::from_fn(|j, _| sw * row[j]);
                     b_row.fill(0.0);
-                    for d in 0..4 {
+                    for d in 0..nd {
                         b_row[d] = sw * row[DIMS_START + d];
                     }
                     if let Some(slot) = offset_slot {
                         for d in 0..3 {
-                            b_row[4 + 3 * slot + d] = sw * rot[(c, d)];
+                            b_row[nd + 3 * slot + d] = sw * rot[(c, d)];
                         }
                     }
                     block.u += a * a.transpose();
@@ -405,7 +417,8 @@ impl Problem<'_> {
     }
 }
 
-/// Fits the body dimensions (and the offsets of the problem's offset markers) on its window.
+/// Fits the body dimensions (unless held) and the offsets of the problem's offset markers on
+/// its window.
 pub fn calibrate(
     problem: &Problem,
     bounds: &[Bounds; NQ],
@@ -422,15 +435,12 @@ pub fn calibrate(
         });
     }
     let mut poses: Vec<Q> = window.poses.clone();
-    let mut dims = [0.0; 4];
-    for p in &poses {
-        for d in 0..4 {
-            dims[d] += p[DIMS_START + d] / poses.len() as f64;
-        }
-    }
-    for d in 0..4 {
-        dims[d] = bounds[DIMS_START + d].clamp(dims[d]);
-    }
+    let dims = problem.held_dims.unwrap_or_else(|| {
+        std::array::from_fn(|d| {
+            let n = poses.len() as f64;
+            bounds[DIMS_START + d].clamp(poses.iter().map(|p| p[DIMS_START + d] / n).sum())
+        })
+    });
     let mut shared = Shared {
         dims,
         offsets: vec![Vector3::zeros(); offset_markers.len()],
@@ -475,7 +485,9 @@ pub fn calibrate(
             });
             let inv = s.try_inverse().unwrap_or_else(|| DMatrix::zeros(0, 0));
             let sd = std::array::from_fn(|d| {
-                if inv.nrows() > d {
+                if problem.held_dims.is_some() {
+                    0.0
+                } else if inv.nrows() > d {
                     (variance.max(RESIDUAL_SD_M.powi(2)) * inv[(d, d)].max(0.0)).sqrt()
                 } else {
                     f64::INFINITY
@@ -485,7 +497,13 @@ pub fn calibrate(
         }
         None => ([f64::INFINITY; 4], f64::INFINITY),
     };
-    let warnings = plausibility(&shared.dims, &dims_sd_m, bounds, rms_m);
+    let warnings = plausibility(
+        problem
+            .held_dims
+            .is_none()
+            .then_some((&shared.dims, &dims_sd_m, bounds)),
+        rms_m,
+    );
     Ok(Calibration {
         dims: shared.dims,
         offsets: offset_markers.iter().copied().zip(shared.offsets).collect(),
@@ -535,11 +553,12 @@ fn fit(problem: &Problem, bounds: &[Bounds; NQ], poses: &mut Vec<Q>, shared: &mu
                 dims: shared.dims,
                 offsets: shared.offsets.clone(),
             };
-            for d in 0..4 {
+            let nd = problem.n_dims();
+            for d in 0..nd {
                 trial.dims[d] = bounds[DIMS_START + d].clamp(trial.dims[d] + ds[d]);
             }
             for (k, o) in trial.offsets.iter_mut().enumerate() {
-                *o += Vector3::new(ds[4 + 3 * k], ds[5 + 3 * k], ds[6 + 3 * k]);
+                *o += Vector3::from_fn(|c, _| ds[nd + 3 * k + c]);
             }
             let trial_objective = problem.objective(&trial_poses, &trial);
             let step_norm = ds
@@ -593,6 +612,7 @@ fn refit_around_feet(
         weights: problem.weights,
         offset_markers: &markers,
         offset_ridge: free.iter().map(|&k| problem.offset_ridge[k]).collect(),
+        held_dims: problem.held_dims,
         window: problem.window,
     };
     let mut rest = Shared {
@@ -607,30 +627,33 @@ fn refit_around_feet(
     iterations
 }
 
-/// What makes calibrated dimensions untrustworthy: poorly determined, stopped at a bound,
-/// proportions no person has, or markers not fitted.
-fn plausibility(dims: &[f64; 4], sd: &[f64; 4], bounds: &[Bounds; NQ], rms_m: f64) -> Vec<String> {
+/// What makes a calibration untrustworthy: (`fitted`: the dimensions, their deviations and
+/// bounds, when they were unknowns) dimensions poorly determined, stopped at a bound, or in
+/// proportions no person has; markers not fitted.
+fn plausibility(fitted: Option<(&[f64; 4], &[f64; 4], &[Bounds; NQ])>, rms_m: f64) -> Vec<String> {
     const NAMES: [&str; 4] = ["hip half-width", "femur", "tibia", "ankle height"];
     let mut w = Vec::new();
-    for d in 0..4 {
-        if !(sd[d] <= DIM_SD_WARNING_M) {
+    if let Some((dims, sd, bounds)) = fitted {
+        for d in 0..4 {
+            if !(sd[d] <= DIM_SD_WARNING_M) {
+                w.push(format!(
+                    "{} poorly determined (±{:.1} mm)",
+                    NAMES[d],
+                    sd[d] * 1e3
+                ));
+            }
+            let b = bounds[DIMS_START + d];
+            if dims[d] <= b.lo + 1e-6 || dims[d] >= b.hi - 1e-6 {
+                w.push(format!("{} at its bound ({:.3} m)", NAMES[d], dims[d]));
+            }
+        }
+        let ratio = dims[2] / dims[1];
+        if !(TIBIA_FEMUR_RATIO.0..=TIBIA_FEMUR_RATIO.1).contains(&ratio) {
             w.push(format!(
-                "{} poorly determined (±{:.1} mm)",
-                NAMES[d],
-                sd[d] * 1e3
+                "tibia {:.3} m with femur {:.3} m is not a person's proportion",
+                dims[2], dims[1]
             ));
         }
-        let b = bounds[DIMS_START + d];
-        if dims[d] <= b.lo + 1e-6 || dims[d] >= b.hi - 1e-6 {
-            w.push(format!("{} at its bound ({:.3} m)", NAMES[d], dims[d]));
-        }
-    }
-    let ratio = dims[2] / dims[1];
-    if !(TIBIA_FEMUR_RATIO.0..=TIBIA_FEMUR_RATIO.1).contains(&ratio) {
-        w.push(format!(
-            "tibia {:.3} m with femur {:.3} m is not a person's proportion",
-            dims[2], dims[1]
-        ));
     }
     if rms_m > RMS_WARNING_M {
         w.push(format!("markers fitted to {:.1} mm RMS only", rms_m * 1e3));

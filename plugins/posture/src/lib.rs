@@ -44,6 +44,7 @@ pub mod config;
 pub mod foot_flat;
 pub mod gauss_newton;
 pub mod history;
+pub mod layout;
 pub mod observability;
 #[cfg(feature = "bevy")]
 pub mod plugin;
@@ -55,6 +56,7 @@ pub mod subject;
 
 pub use calibration::{Calibration, CalibrationDone, CalibrationJob};
 pub use config::{DimensionMode, SolverConfig, SolverError};
+pub use layout::{ReplacedSegment, Replacement, replace_markers};
 pub use observability::{Analysis, Observability};
 pub use report::{N_SINGULAR, Posture, PostureFlags, SolveReport, legs_and_pelvis_determined};
 pub use solver::Solver;

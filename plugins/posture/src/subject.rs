@@ -5,6 +5,8 @@
 //! ([`crate::calibration::DIMS_PRIOR`]), chooses the window (the frames that fitted with the
 //! most markers visible, spread evenly over the recording so that the joints move through
 //! their range), and runs the joint calibration of dimensions and user-marker offsets on it.
+//! [`calibrate_window`] is the same with the dimensions held (a subject's) and chosen markers'
+//! offsets fitted: how [`crate::layout`] places a segment's markers again on a recording.
 //! [`marker_noise`] measures each marker's jitter (the standard deviation, per axis, of its
 //! position about a centred moving average of [`JITTER_WINDOW_S`]) and the peak of its
 //! spectrum (the strongest non-zero frequency of the mean-removed positions of its longest
@@ -176,6 +178,54 @@ pub fn calibrate_frames(
     frames: &[MarkerFrame],
     window_frames: usize,
 ) -> Result<Calibration, SolverError> {
+    let offset_markers = if cfg.calibrate_offsets {
+        user_markers(model, set.points())
+    } else {
+        Vec::new()
+    };
+    calibrate_window(
+        model,
+        set,
+        cfg,
+        frames,
+        window_frames,
+        None,
+        &offset_markers,
+    )
+}
+
+/// For each marker of `set`, its index in the labels of `frames` (those of the first frame).
+pub(crate) fn label_index(set: &MarkerSet, frames: &[MarkerFrame]) -> Vec<Option<usize>> {
+    let mut index = vec![None; set.len()];
+    if let Some(f) = frames.first() {
+        for (k, l) in f.labels.iter().enumerate() {
+            if let Some(i) = set.index_of(l) {
+                index[i].get_or_insert(k);
+            }
+        }
+    }
+    index
+}
+
+/// The position of the marker at `index` in `f`, if measured ([`is_measured`]).
+pub(crate) fn measured(f: &MarkerFrame, index: Option<usize>) -> Option<Point3<f64>> {
+    index
+        .and_then(|k| f.markers.get(k).copied().flatten())
+        .filter(is_measured)
+}
+
+/// The calibration of [`calibrate_frames`] with the dimensions held at `held_dims` when given
+/// (the frames that choose the window solved with them, not with the adult prior's), and the
+/// offsets of `offset_markers` fitted.
+pub fn calibrate_window(
+    model: &Arc<Model>,
+    set: &MarkerSet,
+    cfg: &SolverConfig,
+    frames: &[MarkerFrame],
+    window_frames: usize,
+    held_dims: Option<[f64; 4]>,
+    offset_markers: &[usize],
+) -> Result<Calibration, SolverError> {
     let n = set.len();
     let mut solver = Solver::try_new(
         model.clone(),
@@ -185,7 +235,7 @@ pub fn calibrate_frames(
             ..*cfg
         },
     )?;
-    solver.fix_dims(DIMS_PRIOR.map(|p| p.0));
+    solver.fix_dims(held_dims.unwrap_or(DIMS_PRIOR.map(|p| p.0)));
     // Per frame: visible markers, and the solution when it converged.
     let mut candidates = Vec::with_capacity(frames.len());
     let mut solved = Vec::with_capacity(frames.len());
@@ -207,34 +257,21 @@ pub fn calibrate_frames(
         .collect();
     let take = window_frames.max(1).min(keep.len());
     let mut window = Window::new(take, n);
-    // For each set marker, its index in the frames' labels (those of the first frame).
-    let mut index = vec![None; n];
-    if let Some(f) = frames.first() {
-        for (k, l) in f.labels.iter().enumerate() {
-            if let Some(i) = set.index_of(l) {
-                index[i].get_or_insert(k);
-            }
-        }
-    }
+    let index = label_index(set, frames);
     let mut positions = vec![Point3::origin(); n];
     let mut visible = vec![false; n];
     for j in 0..take {
         let c = keep[j * keep.len() / take];
         let f = &frames[candidates[c].0];
         for i in 0..n {
-            let p = index[i].and_then(|k| f.markers.get(k).copied().flatten());
-            visible[i] = p.is_some_and(|p| is_measured(&p));
-            if let Some(p) = p.filter(|_| visible[i]) {
+            let p = measured(f, index[i]);
+            visible[i] = p.is_some();
+            if let Some(p) = p {
                 positions[i] = p;
             }
         }
         window.push(&solved[c], &positions, &visible);
     }
-    let offset_markers = if cfg.calibrate_offsets {
-        user_markers(model, set.points())
-    } else {
-        Vec::new()
-    };
     let problem = Problem {
         model,
         base: set.points(),
@@ -243,7 +280,8 @@ pub fn calibrate_frames(
             .iter()
             .map(|&i| (RESIDUAL_SD_M / set.placement_sd(i)).powi(2))
             .collect(),
-        offset_markers: &offset_markers,
+        offset_markers,
+        held_dims,
         window: &window,
     };
     let mut bounds = *model.limits(cfg.limits);
@@ -262,22 +300,19 @@ pub fn marker_noise(
     frames: &[MarkerFrame],
     rate_hz: f64,
 ) -> Vec<Option<MarkerNoise>> {
-    let Some(first) = frames.first() else {
-        return vec![None; set.len()];
-    };
-    let map: Vec<Option<usize>> = first.labels.iter().map(|l| set.index_of(l)).collect();
+    let index = label_index(set, frames);
     let half = ((JITTER_WINDOW_S * rate_hz / 2.0).round() as usize).max(1);
     (0..set.len())
         .map(|i| {
-            let k = map.iter().position(|m| *m == Some(i))?;
+            let k = index[i]?;
             // Runs of consecutive visible frames.
             let mut runs: Vec<Vec<Point3<f64>>> = vec![Vec::new()];
             for f in frames {
-                match f.markers.get(k).copied().flatten() {
-                    Some(p) if is_measured(&p) => {
+                match measured(f, Some(k)) {
+                    Some(p) => {
                         runs.last_mut().map(|r| r.push(p));
                     }
-                    _ => {
+                    None => {
                         if runs.last().is_some_and(|r| !r.is_empty()) {
                             runs.push(Vec::new());
                         }

@@ -8,7 +8,10 @@ use std::path::Path;
 use bip_capture::files::{self, ReadOptions, Recording};
 use bip_model::{MarkerSet, Model};
 use bip_posture::clinical::{clinical_angles, clinical_index};
-use bip_posture::{Posture, PostureFlags, Solver, SolverConfig, calibrate_frames};
+use bip_posture::layout::check_layout;
+use bip_posture::{
+    Posture, PostureFlags, Solver, SolverConfig, Subject, calibrate_frames, replace_markers,
+};
 use bip_testkit::alloc::allocations;
 
 fn read(path: &Path) -> Recording {
@@ -142,6 +145,125 @@ fn subject01_walk_matches_opensim_ik() {
             "{ours_name}: r {r:.3}, offset-free RMS {rms:.2} deg"
         );
     }
+}
+
+/// The largest residual over every measured marker of `trial` solved by `solver` (dropped
+/// outliers included: the model point at the solution against the measurement), and the
+/// largest over those but `except`.
+fn largest_residuals(solver: &mut Solver, trial: &Recording, except: &str) -> (f64, f64) {
+    let model = solver.model().clone();
+    let set = solver.marker_set().clone();
+    let index: Vec<Option<usize>> = trial.labels.iter().map(|l| set.index_of(l)).collect();
+    let mut data = model.new_data();
+    let (mut all, mut others) = (0.0f64, 0.0f64);
+    for f in &trial.frames {
+        let q = solver.solve(f).q;
+        model.forward_kinematics(&mut data, &q);
+        for (k, m) in f.markers.iter().enumerate() {
+            let (Some(i), Some(p)) = (index[k], m.filter(bip_posture::solver::is_measured)) else {
+                continue;
+            };
+            let r = (model.point_position(&data, &q, &solver.points()[i]) - p).norm();
+            all = all.max(r);
+            if set.labels()[i] != except {
+                others = others.max(r);
+            }
+        }
+    }
+    (all, others)
+}
+
+/// subject01's static trial wears the trunk markers otherwise than its walk (the acromia 78 mm
+/// further apart walking): the layout check finds the trunk and no other segment (each
+/// lower-body one within 2 mm of the static layout), and the trunk's markers placed again on
+/// the walk, the static dimensions held, fit it: the largest residual over every measured
+/// marker drops from the acromion's (138 mm; it and `Top.Head` were dropped as outliers on
+/// every frame) to the head's (80 mm), which moves on the neck, and every other marker is
+/// within the 40 mm guideline.
+#[test]
+fn subject01_trunk_is_placed_again_on_the_walk() {
+    let Some(data) = bip_testkit::shared_data() else {
+        return;
+    };
+    let dir = data.join("walking/opensim-gait2354");
+    let model = Model::bip2000();
+    let set = MarkerSet::builtin("opensim-gait2354", &model).unwrap();
+    let stat = read(&dir.join("subject01_static.trc"));
+    let walk = read(&dir.join("subject01_walk1.trc"));
+    let cfg = SolverConfig::default();
+    let with_offsets = SolverConfig {
+        calibrate_offsets: true,
+        ..cfg
+    };
+    let c = calibrate_frames(&model, &set, &with_offsets, &stat.frames, 60).expect("calibrates");
+    let (subject, _) = Subject::new(&set, set.name(), "static", &c, &[]).apply(&set);
+    let trunk = model.frame_index("trunk").unwrap();
+    let layout = check_layout(&subject, c.dims, &walk.frames);
+    assert!(layout.iter().any(|s| s.frame == trunk));
+    for s in &layout {
+        let (name, d) = (model.frame_name(s.frame), s.worst().deviation_m());
+        if s.frame == trunk {
+            assert!(d > 0.07, "the acromia 78 mm further apart: {d} m");
+        } else if name.ends_with("_foot") {
+            // 6.5 and 4.6 mm: the feet bend at the toes (Midfoot.Sup–Toe.Tip strays by 20 mm
+            // within the walk), BIP's do not; within the tolerance, so not placed again.
+            assert!(
+                d < cfg.rigidity_tolerance_m,
+                "{name}: {d} m from the static layout"
+            );
+        } else {
+            assert!(d < 0.002, "{name}: {d} m from the static layout");
+        }
+    }
+    let r = replace_markers(&model, &subject, &cfg, &walk.frames, 300, c.dims)
+        .expect("fits")
+        .expect("a segment departs");
+    let names: Vec<&str> = r.segments.iter().map(|s| s.segment.as_str()).collect();
+    assert_eq!(names, ["trunk"]);
+    assert_eq!(r.calibration.dims, c.dims);
+
+    let mut given = Solver::new(model.clone(), subject.clone(), cfg);
+    given.fix_dims(c.dims);
+    let mut placed = Solver::new(model.clone(), subject, cfg);
+    placed.apply_calibration(r.calibration);
+    let (before, _) = largest_residuals(&mut given, &walk, "Top.Head");
+    let (after, but_head) = largest_residuals(&mut placed, &walk, "Top.Head");
+    // 138 → 80 mm (Top.Head, 70 mm from its mean place on the thorax at the worst); 36 mm
+    // (L.Midfoot.Sup) on the other markers.
+    assert!(before > 0.12, "{before} m with the static layout");
+    assert!(after < 0.09, "{after} m with the trunk placed again");
+    assert!(
+        but_head <= 0.04,
+        "{but_head} m on a marker other than the head"
+    );
+}
+
+/// walking2 calibrated on itself: no segment's layout departs from the calibrated one, so a
+/// subject calibrated on the trial solves it with its offsets as they are.
+#[test]
+fn walking2_calibrated_on_itself_keeps_its_layout() {
+    let Some((trial, set)) = walking2() else {
+        return;
+    };
+    let model = Model::bip2000();
+    let cfg = SolverConfig {
+        calibrate_offsets: true,
+        ..SolverConfig::default()
+    };
+    let c = calibrate_frames(&model, &set, &cfg, &trial.frames, 60).expect("calibrates");
+    let (subject, _) = Subject::new(&set, set.name(), "walking2", &c, &[]).apply(&set);
+    let layout = check_layout(&subject, c.dims, &trial.frames);
+    assert!(layout.len() >= 5, "{} segments checked", layout.len());
+    for s in &layout {
+        assert!(
+            s.worst().deviation_m() <= cfg.rigidity_tolerance_m,
+            "{}: {:?}",
+            model.frame_name(s.frame),
+            s.worst()
+        );
+    }
+    let r = replace_markers(&model, &subject, &cfg, &trial.frames, 300, c.dims).expect("checks");
+    assert!(r.is_none());
 }
 
 /// opensim-core's walking2.c3d and the set detected for it (joint-centres); `None` without the
