@@ -148,14 +148,13 @@ fn subject01_walk_matches_opensim_ik() {
 }
 
 /// The largest residual over every measured marker of `trial` solved by `solver` (dropped
-/// outliers included: the model point at the solution against the measurement), and the
-/// largest over those but `except`.
-fn largest_residuals(solver: &mut Solver, trial: &Recording, except: &str) -> (f64, f64) {
+/// outliers included: the model point at the solution against the measurement).
+fn largest_residual(solver: &mut Solver, trial: &Recording) -> f64 {
     let model = solver.model().clone();
     let set = solver.marker_set().clone();
     let index: Vec<Option<usize>> = trial.labels.iter().map(|l| set.index_of(l)).collect();
     let mut data = model.new_data();
-    let (mut all, mut others) = (0.0f64, 0.0f64);
+    let mut largest = 0.0f64;
     for f in &trial.frames {
         let q = solver.solve(f).q;
         model.forward_kinematics(&mut data, &q);
@@ -163,23 +162,19 @@ fn largest_residuals(solver: &mut Solver, trial: &Recording, except: &str) -> (f
             let (Some(i), Some(p)) = (index[k], m.filter(bip_posture::solver::is_measured)) else {
                 continue;
             };
-            let r = (model.point_position(&data, &q, &solver.points()[i]) - p).norm();
-            all = all.max(r);
-            if set.labels()[i] != except {
-                others = others.max(r);
-            }
+            largest =
+                largest.max((model.point_position(&data, &q, &solver.points()[i]) - p).norm());
         }
     }
-    (all, others)
+    largest
 }
 
 /// subject01's static trial wears the trunk markers otherwise than its walk (the acromia 78 mm
 /// further apart walking): the layout check finds the trunk and no other segment (each
 /// lower-body one within 2 mm of the static layout), and the trunk's markers placed again on
 /// the walk, the static dimensions held, fit it: the largest residual over every measured
-/// marker drops from the acromion's (138 mm; it and `Top.Head` were dropped as outliers on
-/// every frame) to the head's (80 mm), which moves on the neck, and every other marker is
-/// within the 40 mm guideline.
+/// marker drops from the acromion's (138 mm; dropped as an outlier on every frame) to within
+/// the 40 mm guideline.
 #[test]
 fn subject01_trunk_is_placed_again_on_the_walk() {
     let Some(data) = bip_testkit::shared_data() else {
@@ -226,16 +221,10 @@ fn subject01_trunk_is_placed_again_on_the_walk() {
     given.fix_dims(c.dims);
     let mut placed = Solver::new(model.clone(), subject, cfg);
     placed.apply_calibration(r.calibration);
-    let (before, _) = largest_residuals(&mut given, &walk, "Top.Head");
-    let (after, but_head) = largest_residuals(&mut placed, &walk, "Top.Head");
-    // 138 → 80 mm (Top.Head, 70 mm from its mean place on the thorax at the worst); 36 mm
-    // (L.Midfoot.Sup) on the other markers.
+    let before = largest_residual(&mut given, &walk);
+    let after = largest_residual(&mut placed, &walk);
     assert!(before > 0.12, "{before} m with the static layout");
-    assert!(after < 0.09, "{after} m with the trunk placed again");
-    assert!(
-        but_head <= 0.04,
-        "{but_head} m on a marker other than the head"
-    );
+    assert!(after <= 0.04, "{after} m with the trunk placed again");
 }
 
 /// walking2 calibrated on itself: no segment's layout departs from the calibrated one, so a
