@@ -87,6 +87,12 @@ pub struct SolverConfig {
     /// dropped ([`crate::solver`]).
     #[serde(default = "default_rigidity_m")]
     pub rigidity_tolerance_m: f64,
+    /// Outlier threshold [m] of a marker off its segment's calibrated layout (its distance to
+    /// another visible marker of the segment beyond `rigidity_tolerance_m`), instead of
+    /// `outlier_threshold_m`: such a marker is not where its segment is (a reconstruction
+    /// artefact, a marker sliding on the skin), so it is dropped sooner.
+    #[serde(default = "default_off_layout_m")]
+    pub off_layout_outlier_m: f64,
 }
 
 fn default_target_std() -> f64 {
@@ -107,6 +113,10 @@ fn default_max_outliers() -> usize {
 
 fn default_rigidity_m() -> f64 {
     0.01
+}
+
+fn default_off_layout_m() -> f64 {
+    0.025
 }
 
 impl Default for SolverConfig {
@@ -135,6 +145,7 @@ impl Default for SolverConfig {
             outlier_threshold_m: default_outlier_m(),
             max_outliers: default_max_outliers(),
             rigidity_tolerance_m: default_rigidity_m(),
+            off_layout_outlier_m: default_off_layout_m(),
         }
     }
 }
@@ -185,6 +196,7 @@ impl SolverConfig {
         positive("target_std", self.target_std)?;
         positive("outlier_threshold_m", self.outlier_threshold_m)?;
         positive("rigidity_tolerance_m", self.rigidity_tolerance_m)?;
+        positive("off_layout_outlier_m", self.off_layout_outlier_m)?;
         if self.history_s / self.history_step_s > 1e5 {
             return Err(SolverError::InvalidConfig {
                 field: "history_step_s",

@@ -76,6 +76,9 @@ use crate::observability::{Analysis, Kept, Observability};
 use crate::prediction::{Predictor, Start};
 use crate::report::{Posture, PostureFlags, SolveReport};
 
+/// A fit whose residual RMS exceeds this many times the estimated marker noise releases its
+/// damping ([`Solver::yield_damping`]).
+pub const DAMPING_YIELD: f64 = 3.0;
 /// Time constant of the running estimate of the marker noise [s].
 pub const NOISE_TIME_S: f64 = 0.5;
 
@@ -517,6 +520,9 @@ impl Solver {
             outcome.iterations += first;
         }
         let (mut outcome, mut analysis) = self.settle(&pred, &free, lambda, &pred, &mut q, outcome);
+        if !cold {
+            outcome = self.yield_damping(&pred, &free, lambda, &mut q, outcome);
+        }
         if outliers > 0 {
             flags.insert(PostureFlags::OUTLIERS_DROPPED);
         }
@@ -630,6 +636,42 @@ impl Solver {
         self.analyse_at(&start, free, lambda);
         let outcome = self.fit(pred, free, q);
         self.settle(pred, free, lambda, &start, q, outcome)
+    }
+
+    /// The damping holds weakly observed directions near the prior's target against marker
+    /// noise; a fit whose residual RMS exceeds [`DAMPING_YIELD`] times the noise σ̂ says the
+    /// target is wrong, not the markers (a few markers as the subject leaves the volume, the
+    /// target an old posture): the fit goes on from where it is with the damping released,
+    /// the unobserved directions still held, and is kept if it fits better. The damped prior
+    /// is restored for the next frame.
+    fn yield_damping(
+        &mut self,
+        pred: &Q,
+        free: &[bool; NQ],
+        lambda: f64,
+        q: &mut Q,
+        outcome: Outcome,
+    ) -> Outcome {
+        let noise = lambda * self.cfg.target_std;
+        if self.damped_directions == 0 || outcome.residual_rms_m <= DAMPING_YIELD * noise {
+            return outcome;
+        }
+        let held = self.cfg.prior_weight.max(lambda * lambda);
+        let damped = self.prior;
+        self.prior = self.observability.projector() * held;
+        let mut q2 = *q;
+        let o2 = self.fit(pred, free, &mut q2);
+        self.prior = damped;
+        let iterations = outcome.iterations + o2.iterations;
+        if o2.residual_rms_m < outcome.residual_rms_m {
+            *q = q2;
+            Outcome { iterations, ..o2 }
+        } else {
+            Outcome {
+                iterations,
+                ..outcome
+            }
+        }
     }
 
     /// Whether the restart of a warm fit that does not fit (`warm`) is skipped: the last
@@ -765,7 +807,16 @@ impl Solver {
                 }
             }
         }
-        if n < 2 || worst_r <= self.cfg.outlier_threshold_m {
+        // A marker off the calibrated layout of its segment (its distance to a mate beyond the
+        // rigidity tolerance) is not where its segment is: a lower threshold.
+        let threshold = |i: usize| {
+            if self.pair_counts[i].1 > 0 {
+                self.cfg.off_layout_outlier_m
+            } else {
+                self.cfg.outlier_threshold_m
+            }
+        };
+        if n < 2 || worst.is_none_or(|i| worst_r <= threshold(i)) {
             return None;
         }
         let others = ((sum2 - worst_r * worst_r).max(0.0) / (n - 1) as f64).sqrt();

@@ -173,7 +173,7 @@ fn largest_residual(solver: &mut Solver, trial: &Recording) -> f64 {
 /// further apart walking): the layout check finds the trunk and no other segment (each
 /// lower-body one within 2 mm of the static layout), and the trunk's markers placed again on
 /// the walk, the static dimensions held, fit it: the largest residual over every measured
-/// marker drops from the acromion's (138 mm; dropped as an outlier on every frame) to within
+/// marker drops from the acromion's (107 mm; dropped as an outlier on every frame) to within
 /// the 40 mm guideline.
 #[test]
 fn subject01_trunk_is_placed_again_on_the_walk() {
@@ -223,7 +223,7 @@ fn subject01_trunk_is_placed_again_on_the_walk() {
     placed.apply_calibration(r.calibration);
     let before = largest_residual(&mut given, &walk);
     let after = largest_residual(&mut placed, &walk);
-    assert!(before > 0.12, "{before} m with the static layout");
+    assert!(before > 0.08, "{before} m with the static layout");
     assert!(after <= 0.04, "{after} m with the trunk placed again");
 }
 
