@@ -258,13 +258,45 @@ fn walking2_calibrated_on_itself_keeps_its_layout() {
 /// opensim-core's walking2.c3d and the set detected for it (joint-centres); `None` without the
 /// shared data.
 fn walking2() -> Option<(Recording, MarkerSet)> {
+    opensim_core("walking2")
+}
+
+/// opensim-core's `NAME.c3d` and the set detected for it (joint-centres); `None` without the
+/// shared data.
+fn opensim_core(name: &str) -> Option<(Recording, MarkerSet)> {
     let data = bip_testkit::shared_data()?;
-    let trial = read(&data.join("walking/opensim-core-c3d/walking2.c3d"));
+    let trial = read(&data.join(format!("walking/opensim-core-c3d/{name}.c3d")));
     let set = MarkerSet::detect(&trial.labels, &Model::bip2000())
         .set
-        .expect("a built-in set fits walking2");
+        .unwrap_or_else(|| panic!("a built-in set fits {name}"));
     assert_eq!(set.name(), "joint-centres");
     Some((trial, set))
+}
+
+/// The largest residual of a used marker over the solved (not held) frames.
+fn largest_used_residual(postures: &[Posture]) -> (f64, usize) {
+    postures
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| !p.report.flags.contains(PostureFlags::HELD_PREDICTION))
+        .map(|(k, p)| (p.report.residual_max_m, k))
+        .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a })
+}
+
+/// walking5, calibrated on itself: every used marker within OpenSim's 40 mm guideline. Two
+/// frames went past it: frame 1081, three markers as the subject leaves, 44.3 mm with the
+/// damping holding the posture at its old target (it now yields once the fit leaves more than
+/// three times the marker noise), and frame 443, `LTH1` reappearing 15 mm off its cluster's
+/// layout (to `LTH2`; 42.9 mm, now dropped as a marker off its segment's layout).
+#[test]
+fn walking5_markers_within_the_guideline() {
+    let Some((trial, set)) = opensim_core("walking5") else {
+        return;
+    };
+    let (_, postures) = solve_trial(&set, &trial, &trial);
+    assert!(postures.iter().all(|p| p.q.iter().all(|v| v.is_finite())));
+    let (max, at) = largest_used_residual(&postures);
+    assert!(max <= 0.04, "largest residual {max} m on frame {at}");
 }
 
 /// walking2 with the joint-centres set, calibrated on the trial itself: never diverges (finite,
@@ -321,7 +353,9 @@ fn walking2_joint_centres_tracks_without_divergence() {
         .filter(|p| p.report.flags.contains(PostureFlags::RESTARTED))
         .count();
     assert!(restarted <= 100, "{restarted} frames restarted");
-    assert!(worst_max < 0.08, "largest residual {worst_max} m");
+    // OpenSim's guideline (the exit frames with 3–5 markers were 42–49.5 mm before the damping
+    // yielded to the markers).
+    assert!(worst_max <= 0.04, "largest residual {worst_max} m");
     assert!(worst_rms < 0.04, "largest frame RMS {worst_rms} m");
     let rms = (sum2 / n.max(1) as f64).sqrt();
     assert!(rms <= 0.02, "marker RMS {rms} m over the solved frames");
