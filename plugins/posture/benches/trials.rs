@@ -18,7 +18,7 @@ use bip_capture::MarkerFrame;
 use bip_capture::files::{self, ReadOptions};
 use bip_model::{MarkerSet, Model};
 use bip_posture::calibration::user_markers;
-use bip_posture::{PostureFlags, Solver, SolverConfig, calibrate_frames};
+use bip_posture::{PostureFlags, Solver, SolverConfig, Subject, calibrate_frames, replace_markers};
 use criterion::Criterion;
 
 /// A calibrated solver at the start of the trial, and its frames.
@@ -29,7 +29,8 @@ struct Trial {
 }
 
 /// Reads `trial`, detects its marker set, calibrates on `static_trial` (window 60, as
-/// `bipmirror calibrate`) or on the trial itself (window 300, as `bipmirror solve`).
+/// `bipmirror calibrate`, then the segments the trial wears otherwise placed again on it, as
+/// `bipmirror solve --subject`) or on the trial itself (window 300, as `bipmirror solve`).
 fn trial(name: &'static str, trial: &Path, static_trial: Option<&Path>) -> Trial {
     let read = |p: &Path| {
         files::read(p, &ReadOptions::default()).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
@@ -43,13 +44,29 @@ fn trial(name: &'static str, trial: &Path, static_trial: Option<&Path>) -> Trial
         calibrate_offsets: !user_markers(&model, set.points()).is_empty(),
         ..SolverConfig::default()
     };
-    let c = match static_trial {
-        Some(s) => calibrate_frames(&model, &set, &cfg, &read(s).frames, 60),
-        None => calibrate_frames(&model, &set, &cfg, &rec.frames, 300.min(rec.frames.len())),
-    }
-    .expect("calibrates");
-    let mut solver = Solver::new(model, set, cfg);
-    solver.apply_calibration(c);
+    let window = 300.min(rec.frames.len());
+    let solver = match static_trial {
+        Some(s) => {
+            // As `solve --subject`: the static trial's subject, its segments whose layout the
+            // walk does not keep placed again on the walk.
+            let c = calibrate_frames(&model, &set, &cfg, &read(s).frames, 60).expect("calibrates");
+            let (subject, _) = Subject::new(&set, set.name(), "static", &c, &[]).apply(&set);
+            let mut solver = Solver::new(model.clone(), subject.clone(), cfg);
+            match replace_markers(&model, &subject, &cfg, &rec.frames, window, c.dims)
+                .expect("places the markers")
+            {
+                Some(r) => solver.apply_calibration(r.calibration),
+                None => solver.fix_dims(c.dims),
+            }
+            solver
+        }
+        None => {
+            let c = calibrate_frames(&model, &set, &cfg, &rec.frames, window).expect("calibrates");
+            let mut solver = Solver::new(model, set, cfg);
+            solver.apply_calibration(c);
+            solver
+        }
+    };
     Trial {
         name,
         solver,
