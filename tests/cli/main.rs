@@ -224,9 +224,13 @@ fn simulate_turns_the_feet_of_a_real_trial_out_of_the_floor() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // The recording, solved by `simulate`: only the frames whose markers determine the legs and
+    // pelvis are simulated (the subject entering and leaving the volume, with 1–23 of its 44
+    // markers, is not).
+    let recording = trial.to_str().expect("UTF-8");
     let quick = ["--snapshot-every", "0"];
-    let turned = simulate_figures(postures, &quick);
-    let as_given = simulate_figures(postures, &["--snapshot-every", "0", "--feet-as-given"]);
+    let turned = simulate_figures(recording, &quick);
+    let as_given = simulate_figures(recording, &["--snapshot-every", "0", "--feet-as-given"]);
     let pelvis = |j: &serde_json::Value| j["tracking"]["pelvis_rms_m"].as_f64().expect("RMS");
     let (p, p0) = (pelvis(&turned), pelvis(&as_given));
     assert!(turned["fell_at_s"].is_null(), "{turned}");
@@ -241,21 +245,20 @@ fn simulate_turns_the_feet_of_a_real_trial_out_of_the_floor() {
         "{fix}"
     );
     assert_eq!(as_given["feet_turned"]["postures"]["rows"], 0);
-    // The recording itself, solved by `simulate`: only the frames whose markers determine the
-    // legs and pelvis are simulated (the subject entering and leaving the volume, with 1–23 of
-    // its 44 markers, is not), which a posture file cannot say.
-    let recording = simulate_figures(trial.to_str().expect("UTF-8"), &quick);
-    let untracked = recording["untracked_frames"]
+    let untracked = turned["untracked_frames"]
         .as_u64()
         .expect("untracked frames");
-    let frames = recording["frames"].as_u64().expect("frames");
-    assert!(untracked > 300 && frames + untracked == 1249, "{recording}");
+    let frames = turned["frames"].as_u64().expect("frames");
+    assert!(untracked > 300 && frames + untracked == 1249, "{turned}");
+    // A posture file does not say which frames the markers determined: simulated whole, the
+    // entry and exit with it, and tracked less closely.
+    let every_frame = simulate_figures(postures, &quick);
+    assert_eq!(every_frame["untracked_frames"], 0);
     assert!(
-        pelvis(&recording) < p,
-        "pelvis {} m, all frames {p} m",
-        pelvis(&recording)
+        p < pelvis(&every_frame),
+        "pelvis {p} m, all frames {} m",
+        pelvis(&every_frame)
     );
-    assert_eq!(turned["untracked_frames"], 0);
 }
 
 /// Column `name` of an OpenSim `.mot` file.
@@ -321,7 +324,7 @@ fn subject01_contacts_follow_its_force_plates() {
     }
     // The acromia sit 78 mm further apart walking than in the static trial: the trunk's
     // markers are placed again on the walk (and said so), unless the offsets are kept as given,
-    // when `R.Acromium` is dropped on every frame and `L.Acromium` is 42 mm off.
+    // when both acromia are dropped on every frame.
     let walk = arg(trial.join("subject01_walk1.trc"));
     let solved = |extra: &[&str]| {
         let mut args = vec!["solve", &walk, "--subject", &s01, "-o", &scratch, "--json"];
@@ -361,7 +364,9 @@ fn subject01_contacts_follow_its_force_plates() {
     );
     let (replaced, right, left) = solved(&["--subject-offsets-as-given"]);
     assert!(replaced.is_empty());
-    assert!(right.0 == 0 && left.1 > 0.04, "{right:?} {left:?}");
+    // Both acromia off the static layout (to each other by 77 mm): outliers from 25 mm, never
+    // used.
+    assert!(right.0 == 0 && left.0 == 0, "{right:?} {left:?}");
     let out = bipmirror(&[
         "dynamics",
         "inverse",

@@ -536,10 +536,15 @@ impl Solver {
         if !cold
             && !self.fits(&outcome)
             && (analysis.null_directions < FEW_MARKER_NULL || !self.markers_fitted(&outcome))
+            && !(self.markers_fitted(&outcome)
+                && outcome.iterations as usize >= self.cfg.max_iterations)
             && !self.skip_restart(&outcome)
         {
             // Try once from scratch: standing, placed rigidly onto the markers, in the restart
-            // workspaces (the warm fit's stay as they are).
+            // workspaces (the warm fit's stay as they are). Not for a warm fit that ran out of
+            // iterations with its markers fitted: it is slow (a flat valley, e.g. before the
+            // noise is known and the damping holds the weak directions), not wrong, and a
+            // restart would run as long for the same fit.
             let mut restart = with_dims(&standing(), self.dims_value);
             align_pelvis(
                 &self.model,
