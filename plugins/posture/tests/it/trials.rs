@@ -82,16 +82,41 @@ fn solve_trial_calibrated_on(
     (solver, postures)
 }
 
-#[test]
-fn subject01_walk_matches_opensim_ik() {
-    let Some(data) = bip_testkit::shared_data() else {
-        return;
-    };
-    let dir = data.join("walking/opensim-gait2354");
+/// OpenSim's gait2354 subject01: its folder, the model, its built-in set, the static trial and
+/// the walk; `None` without the shared data.
+struct Subject01 {
+    dir: std::path::PathBuf,
+    model: std::sync::Arc<Model>,
+    set: MarkerSet,
+    stat: Recording,
+    walk: Recording,
+}
+
+fn subject01() -> Option<Subject01> {
+    let dir = bip_testkit::shared_data()?.join("walking/opensim-gait2354");
     let model = Model::bip2000();
     let set = MarkerSet::builtin("opensim-gait2354", &model).unwrap();
-    let stat = read(&dir.join("subject01_static.trc"));
-    let walk = read(&dir.join("subject01_walk1.trc"));
+    Some(Subject01 {
+        stat: read(&dir.join("subject01_static.trc")),
+        walk: read(&dir.join("subject01_walk1.trc")),
+        dir,
+        model,
+        set,
+    })
+}
+
+#[test]
+fn subject01_walk_matches_opensim_ik() {
+    let Some(Subject01 {
+        dir,
+        model,
+        set,
+        stat,
+        walk,
+    }) = subject01()
+    else {
+        return;
+    };
     assert_eq!(
         MarkerSet::detect(&walk.labels, &model)
             .set
@@ -177,14 +202,16 @@ fn largest_residual(solver: &mut Solver, trial: &Recording) -> f64 {
 /// the 40 mm guideline.
 #[test]
 fn subject01_trunk_is_placed_again_on_the_walk() {
-    let Some(data) = bip_testkit::shared_data() else {
+    let Some(Subject01 {
+        model,
+        set,
+        stat,
+        walk,
+        ..
+    }) = subject01()
+    else {
         return;
     };
-    let dir = data.join("walking/opensim-gait2354");
-    let model = Model::bip2000();
-    let set = MarkerSet::builtin("opensim-gait2354", &model).unwrap();
-    let stat = read(&dir.join("subject01_static.trc"));
-    let walk = read(&dir.join("subject01_walk1.trc"));
     let cfg = SolverConfig::default();
     let with_offsets = SolverConfig {
         calibrate_offsets: true,
