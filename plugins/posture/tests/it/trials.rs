@@ -107,16 +107,14 @@ fn subject01() -> Option<Subject01> {
 
 #[test]
 fn subject01_walk_matches_opensim_ik() {
-    let Some(Subject01 {
+    let Some(s) = subject01() else { return };
+    let Subject01 {
         dir,
         model,
         set,
         stat,
         walk,
-    }) = subject01()
-    else {
-        return;
-    };
+    } = s;
     assert_eq!(
         MarkerSet::detect(&walk.labels, &model)
             .set
