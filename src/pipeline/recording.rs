@@ -147,12 +147,7 @@ impl RecordingSolver {
             if self.offsets_as_given {
                 return Ok(());
             }
-            // The calibration's window, the default one with free dimensions.
-            let window_frames = match (self.cfg.dims, DimensionMode::default()) {
-                (DimensionMode::Calibrated { window_frames }, _)
-                | (_, DimensionMode::Calibrated { window_frames }) => window_frames,
-                (DimensionMode::Free, DimensionMode::Free) => frames.len(),
-            };
+            let window_frames = self.cfg.dims.window_frames();
             match replace_markers(&self.model, &self.set, &self.cfg, frames, window_frames, dims) {
                 Ok(None) => {}
                 Ok(Some(r)) => {

@@ -13,9 +13,24 @@ pub enum DimensionMode {
     Calibrated { window_frames: usize },
 }
 
+/// Frames of the calibration window by default.
+pub const DEFAULT_WINDOW_FRAMES: usize = 300;
+
 impl Default for DimensionMode {
     fn default() -> Self {
-        DimensionMode::Calibrated { window_frames: 300 }
+        DimensionMode::Calibrated {
+            window_frames: DEFAULT_WINDOW_FRAMES,
+        }
+    }
+}
+
+impl DimensionMode {
+    /// The frames of a calibration window: this mode's, or the default's with free dimensions.
+    pub fn window_frames(self) -> usize {
+        match self {
+            DimensionMode::Calibrated { window_frames } => window_frames,
+            DimensionMode::Free => DEFAULT_WINDOW_FRAMES,
+        }
     }
 }
 

@@ -51,7 +51,11 @@
 //! futile one leaves the warm fit in place; after one, the next frames whose warm fit is alike
 //! skip it (up to [`FUTILE_RESTART_FRAMES`]), and a frame held mostly by the prior
 //! ([`FEW_MARKER_NULL`] unobserved directions) whose markers fit is neither restarted nor run
-//! for more than [`FEW_MARKER_ITERATIONS`] iterations. The analysis of a fit is the one made
+//! for more than [`FEW_MARKER_ITERATIONS`] iterations; nor is a warm fit that ran out of
+//! iterations with its markers fitted (slow, not wrong). A fit whose residual RMS exceeds
+//! [`DAMPING_YIELD`] times the noise goes on with the damping released
+//! ([`Solver::yield_damping`]), and a marker off its segment's calibrated layout is an outlier
+//! from `off_layout_outlier_m`. The analysis of a fit is the one made
 //! at its start or on an earlier frame while it holds ([`crate::observability::Kept`]). The residual of each marker of the last
 //! frame is kept ([`Solver::marker_residuals`]). After the warm-up, `solve` allocates nothing.
 
@@ -535,9 +539,9 @@ impl Solver {
         }
         if !cold
             && !self.fits(&outcome)
-            && (analysis.null_directions < FEW_MARKER_NULL || !self.markers_fitted(&outcome))
-            && !(self.markers_fitted(&outcome)
-                && outcome.iterations as usize >= self.cfg.max_iterations)
+            && (!self.markers_fitted(&outcome)
+                || (analysis.null_directions < FEW_MARKER_NULL
+                    && (outcome.iterations as usize) < self.cfg.max_iterations))
             && !self.skip_restart(&outcome)
         {
             // Try once from scratch: standing, placed rigidly onto the markers, in the restart
@@ -661,9 +665,8 @@ impl Solver {
         if self.damped_directions == 0 || outcome.residual_rms_m <= DAMPING_YIELD * noise {
             return outcome;
         }
-        let held = self.cfg.prior_weight.max(lambda * lambda);
         let damped = self.prior;
-        self.prior = self.observability.projector() * held;
+        self.prior = self.held_prior(lambda);
         let mut q2 = *q;
         let o2 = self.fit(pred, free, &mut q2);
         self.prior = damped;
@@ -936,9 +939,14 @@ impl Solver {
         self.prior_directions = a.null_directions;
         self.damped_directions = a.damped_directions;
         if a.null_directions + a.damped_directions > 0 {
-            let held = self.cfg.prior_weight.max(lambda * lambda);
-            self.prior = self.observability.projector() * held + self.observability.damping();
+            self.prior = self.held_prior(lambda) + self.observability.damping();
         }
+    }
+
+    /// The prior along the unobserved directions of the last analysis: weight `prior_weight`,
+    /// at least λ².
+    fn held_prior(&self, lambda: f64) -> SMatrix<f64, NQ, NQ> {
+        self.observability.projector() * self.cfg.prior_weight.max(lambda * lambda)
     }
 
     /// Updates the running estimate of the marker noise with the residuals of a solved frame:
