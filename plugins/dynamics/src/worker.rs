@@ -314,8 +314,13 @@ impl SimWorker {
         let start = Instant::now();
         loop {
             let sent = self.sent.load(Ordering::Relaxed);
-            let s = self.status();
-            if s.handled >= sent && s.simulated_until.is_some_and(|t| t + 1e-9 >= time) {
+            // The guard goes before the sleep: held through it, the status lock would starve
+            // the thread, which takes it at every sample.
+            let reached = {
+                let s = self.status();
+                s.handled >= sent && s.simulated_until.is_some_and(|t| t + 1e-9 >= time)
+            };
+            if reached {
                 return true;
             }
             if start.elapsed() > timeout {
