@@ -129,6 +129,10 @@ pub struct GaussNewton {
 /// Damping factor of the first rejected step, and the largest before giving up.
 const MU_START: f64 = 1e-4;
 const MU_MAX: f64 = 1e8;
+/// Damping below this after a kept step is dropped (three kept steps after the first rejected
+/// one): the steps are Gauss-Newton steps again, and the convergence tests, which only an
+/// undamped step can pass, apply again.
+const MU_MIN: f64 = 5e-7;
 /// A solve at a bound is blocked when the step without bounds would lower the cost by more than
 /// this fraction of it.
 pub const BLOCKED_FRACTION: f64 = 0.01;
@@ -234,7 +238,7 @@ impl GaussNewton {
                 // A damped step is short by construction: only an undamped one tells.
                 let small = mu == 0.0 && step_norm <= settings.step_tolerance;
                 mu *= 0.1;
-                if mu < 1e-9 {
+                if mu < MU_MIN {
                     mu = 0.0;
                 }
                 converged = self.residuals(obs, &mut outcome) <= settings.tolerance_m

@@ -11,6 +11,12 @@
 //! to the corresponding null direction, the method walks along that zero-curvature descent
 //! direction to the next bound (or reports an unbounded problem).
 //!
+//! The factor is updated, not recomputed, as the working set changes while every pivot is
+//! positive (the usual case): a bound met deletes the variable's row, the triangle restored by
+//! Givens rotations; a bound released appends a row. Each costs O(n²) instead of the O(n³) of a
+//! new factorisation; a solve that meets several bounds (a long step of a Gauss-Newton fit
+//! through a flat valley) pays one factorisation, not one per bound.
+//!
 //! Everything lives in fixed-size arrays: `solve` allocates nothing.
 
 use nalgebra::{SMatrix, SVector};
@@ -61,8 +67,13 @@ pub struct BoxQp<const N: usize> {
     block: [[f64; N]; N],
     /// Lower Cholesky factor of `block` (row-major).
     chol: [[f64; N]; N],
+    /// 1 / the factor's diagonal, 0 at dependent positions (a product is faster than the
+    /// division each entry of the factor would wait on).
+    inv_diag: [f64; N],
     /// Compact free positions whose pivot vanished (column dependent on earlier ones).
     dependent: [bool; N],
+    /// Largest diagonal entry of H over the free variables factored (pivot tolerance).
+    diag_max: f64,
     step: SVector<f64, N>,
     rhs: SVector<f64, N>,
     grad: SVector<f64, N>,
@@ -83,7 +94,9 @@ impl<const N: usize> BoxQp<N> {
             nfree: 0,
             block: [[0.0; N]; N],
             chol: [[0.0; N]; N],
+            inv_diag: [0.0; N],
             dependent: [false; N],
+            diag_max: 0.0,
             step: SVector::zeros(),
             rhs: SVector::zeros(),
             grad: SVector::zeros(),
@@ -122,8 +135,13 @@ impl<const N: usize> BoxQp<N> {
             };
         }
         let gtol = GRAD_TOL * scale;
+        // `chol` is the factor of the free block in `free`'s order, every pivot positive: it
+        // is then updated as variables leave or join the free set.
+        let mut factored = false;
         for iteration in 1..=self.max_iterations {
-            self.factor_free(h);
+            if !factored {
+                factored = self.factor_free(h);
+            }
             self.gradient(h, g, x);
             // Newton step on the independent free variables.
             for a in 0..self.nfree {
@@ -134,7 +152,10 @@ impl<const N: usize> BoxQp<N> {
             for a in 0..self.nfree {
                 self.step[self.free[a]] = self.rhs[a];
             }
-            if self.block_along_step(lo, hi, x, 1.0) {
+            if let Some(a) = self.block_along_step(lo, hi, x, 1.0) {
+                if factored {
+                    self.remove_free(a);
+                }
                 continue;
             }
             // x + step is feasible: move there.
@@ -142,7 +163,7 @@ impl<const N: usize> BoxQp<N> {
             self.gradient(h, g, x);
             if let Some(a) = self.inconsistent_dependent(gtol) {
                 self.null_direction(h, a);
-                if !self.block_along_step(lo, hi, x, f64::INFINITY) {
+                if self.block_along_step(lo, hi, x, f64::INFINITY).is_none() {
                     return Err(QpError::Unbounded {
                         index: self.free[a],
                     });
@@ -164,7 +185,10 @@ impl<const N: usize> BoxQp<N> {
                 }
             }
             match worst {
-                Some(i) => self.state[i] = State::Free,
+                Some(i) => {
+                    self.state[i] = State::Free;
+                    factored = factored && self.append_free(h, i);
+                }
                 None => {
                     let active = self.state.iter().filter(|s| **s != State::Free).count();
                     return Ok(QpInfo {
@@ -184,8 +208,8 @@ impl<const N: usize> BoxQp<N> {
         self.grad += g;
     }
 
-    /// Cholesky factor of the free block, skipping dependent columns.
-    fn factor_free(&mut self, h: &SMatrix<f64, N, N>) {
+    /// Cholesky factor of the free block, skipping dependent columns; true when there is none.
+    fn factor_free(&mut self, h: &SMatrix<f64, N, N>) -> bool {
         self.nfree = 0;
         let mut diag_max: f64 = 0.0;
         for i in 0..N {
@@ -203,48 +227,93 @@ impl<const N: usize> BoxQp<N> {
                 self.block[a][b] = column[self.free[b]];
             }
         }
-        let tol = PIVOT_TOL * diag_max.max(f64::MIN_POSITIVE);
+        self.diag_max = diag_max;
+        let tol = self.pivot_tolerance();
         for a in 0..m {
             let (done, rest) = self.chol.split_at_mut(a);
             let row = &mut rest[0];
             for b in 0..a {
-                row[b] = if self.dependent[b] {
-                    0.0
-                } else {
-                    (self.block[a][b] - dot(&row[..b], &done[b][..b])) / done[b][b]
-                };
+                row[b] = (self.block[a][b] - dot(&row[..b], &done[b][..b])) * self.inv_diag[b];
             }
             let pivot = self.block[a][a] - dot(&row[..a], &row[..a]);
             if pivot > tol {
                 self.dependent[a] = false;
                 row[a] = pivot.sqrt();
+                self.inv_diag[a] = 1.0 / row[a];
             } else {
                 self.dependent[a] = true;
                 row[..=a].fill(0.0);
+                self.inv_diag[a] = 0.0;
             }
         }
+        !self.dependent[..m].contains(&true)
+    }
+
+    fn pivot_tolerance(&self) -> f64 {
+        PIVOT_TOL * self.diag_max.max(f64::MIN_POSITIVE)
+    }
+
+    /// Takes compact position `a` out of the factor: the rows below it move up, each with one
+    /// entry right of its diagonal, which a rotation of columns (c, c + 1) zeroes (L Lᵀ is
+    /// unchanged by rotations of L's columns).
+    fn remove_free(&mut self, a: usize) {
+        let m = self.nfree;
+        for r in a..m - 1 {
+            self.free[r] = self.free[r + 1];
+            self.chol[r] = self.chol[r + 1];
+        }
+        for c in a..m - 1 {
+            let (x, y) = (self.chol[c][c], self.chol[c][c + 1]);
+            let r = x.hypot(y);
+            let (cos, sin) = (x / r, y / r);
+            for row in &mut self.chol[c..m - 1] {
+                let (u, v) = (row[c], row[c + 1]);
+                row[c] = cos * u + sin * v;
+                row[c + 1] = cos * v - sin * u;
+            }
+            self.inv_diag[c] = 1.0 / r;
+        }
+        self.nfree = m - 1;
+    }
+
+    /// Appends free variable `i` to the factor (a new last row); false, and the factor left
+    /// as it was, when its pivot vanishes (the next iteration factors the free block anew).
+    fn append_free(&mut self, h: &SMatrix<f64, N, N>, i: usize) -> bool {
+        let m = self.nfree;
+        let column = &h.as_slice()[i * N..(i + 1) * N];
+        self.diag_max = self.diag_max.max(column[i].abs());
+        let tol = self.pivot_tolerance();
+        let (done, rest) = self.chol.split_at_mut(m);
+        let row = &mut rest[0];
+        for b in 0..m {
+            row[b] = (column[self.free[b]] - dot(&row[..b], &done[b][..b])) * self.inv_diag[b];
+        }
+        let pivot = column[i] - dot(&row[..m], &row[..m]);
+        if pivot <= tol {
+            return false;
+        }
+        row[m] = pivot.sqrt();
+        self.inv_diag[m] = 1.0 / row[m];
+        self.free[m] = i;
+        self.dependent[m] = false;
+        self.nfree = m + 1;
+        true
     }
 
     /// Solves (L Lᵀ) z = rhs in place on the independent compact positions; zero elsewhere.
     fn solve_factored(&mut self) {
         let n = self.nfree;
         let z = self.rhs.as_mut_slice();
+        // A dependent position's inverse pivot is 0: its unknown comes out 0.
         for a in 0..n {
-            z[a] = if self.dependent[a] {
-                0.0
-            } else {
-                (z[a] - dot(&self.chol[a][..a], &z[..a])) / self.chol[a][a]
-            };
+            z[a] = (z[a] - dot(&self.chol[a][..a], &z[..a])) * self.inv_diag[a];
         }
         for a in (0..n).rev() {
-            if self.dependent[a] {
-                continue;
-            }
             let mut s = z[a];
             for c in a + 1..n {
                 s -= self.chol[c][a] * z[c];
             }
-            z[a] = s / self.chol[a][a];
+            z[a] = s * self.inv_diag[a];
         }
     }
 
@@ -277,15 +346,16 @@ impl<const N: usize> BoxQp<N> {
         self.step[k] = sign;
     }
 
-    /// Moves x along `step` by at most `max_len`, stopping at the first bound met. Returns true
-    /// (and adds that bound to the working set) when a bound blocks before `max_len`.
+    /// Moves x along `step` by at most `max_len`, stopping at the first bound met. Returns the
+    /// compact position of the variable whose bound blocks before `max_len` (that bound joins
+    /// the working set).
     fn block_along_step(
         &mut self,
         lo: &SVector<f64, N>,
         hi: &SVector<f64, N>,
         x: &mut SVector<f64, N>,
         max_len: f64,
-    ) -> bool {
+    ) -> Option<usize> {
         let mut alpha = max_len;
         let mut blocking = None;
         for a in 0..self.nfree {
@@ -301,12 +371,11 @@ impl<const N: usize> BoxQp<N> {
             let t = room / d;
             if t < alpha {
                 alpha = t.max(0.0);
-                blocking = Some((i, d > 0.0));
+                blocking = Some((a, d > 0.0));
             }
         }
-        let Some((i, upper)) = blocking else {
-            return false;
-        };
+        let (blocked, upper) = blocking?;
+        let i = self.free[blocked];
         for a in 0..self.nfree {
             let j = self.free[a];
             x[j] = (x[j] + alpha * self.step[j]).clamp(lo[j], hi[j]);
@@ -318,13 +387,30 @@ impl<const N: usize> BoxQp<N> {
             x[i] = lo[i];
             self.state[i] = State::Lower;
         }
-        true
+        Some(blocked)
     }
 }
 
+/// a · b over the shorter length, in four interleaved sums (the additions of one chain do not
+/// wait on each other: about three times faster than one sum at these lengths).
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut s = [0.0; 4];
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4
+        .remainder()
+        .iter()
+        .zip(b4.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in a4.zip(b4) {
+        for k in 0..4 {
+            s[k] += x[k] * y[k];
+        }
+    }
+    (s[0] + s[1]) + (s[2] + s[3]) + tail
 }
 
 /// Validates the data and returns the scale used by the relative tolerances.
