@@ -15,7 +15,11 @@
 //! The iteration stops when the residual vanishes, the step is negligible, the next step would
 //! lower the cost by less than `decrease_tolerance` of it, or an accepted undamped step moved no
 //! marker by more than `step_fraction` of the residual RMS (on real markers, whose residual
-//! never vanishes, this last one saves the iteration that would only find the step small).
+//! never vanishes, this last one saves the iteration that would only find the step small), or
+//! an accepted step, undamped or nearly, lowered the cost by less than [`STALL_FRACTION`] of it
+//! (a flat valley of few markers, where steps of several degrees move the markers by tenths of
+//! a millimetre and the fit would otherwise run out of iterations: the residual RMS changes by
+//! under 0.005 % a step).
 //!
 //! A solve that stops with some unknown at a bound and the markers not fitted to the tolerance
 //! is checked once more: if the Gauss-Newton step without bounds would lower the cost by more
@@ -136,6 +140,9 @@ const MU_MIN: f64 = 5e-7;
 /// A solve at a bound is blocked when the step without bounds would lower the cost by more than
 /// this fraction of it.
 pub const BLOCKED_FRACTION: f64 = 0.01;
+/// A step taken with at most [`MU_START`] of damping that lowered the cost by less than this
+/// fraction of it ends the fit.
+pub const STALL_FRACTION: f64 = 1e-4;
 
 impl GaussNewton {
     /// A workspace for `n_points` markers of `model`.
@@ -226,6 +233,9 @@ impl GaussNewton {
             }
             let tiny = 1e-15 * (1.0 + self.current.cost);
             if solved && self.trial.cost <= self.current.cost + tiny {
+                // (μ is a product of tenfold steps: "at most MU_START" up to their rounding.)
+                let stalled = mu < 2.0 * MU_START
+                    && self.current.cost - self.trial.cost <= STALL_FRACTION * self.current.cost;
                 // How far the step moved the markers (on the linearisation it was taken from).
                 let moved = if mu == 0.0 {
                     self.marker_step(obs, &step)
@@ -243,6 +253,7 @@ impl GaussNewton {
                 }
                 converged = self.residuals(obs, &mut outcome) <= settings.tolerance_m
                     || small
+                    || stalled
                     || moved <= settings.step_fraction * outcome.residual_rms_m;
             } else {
                 // A step this small that does not lower the cost means we sit at the minimum.
