@@ -166,9 +166,29 @@ impl Model {
         pos: &mut [Point3<f64>],
         jac: &mut [[f64; NQ]],
     ) {
+        self.points_jacobian_where(data, q, pts, |_| true, pos, jac);
+    }
+
+    /// [`Model::points_jacobian`] of the points `wanted(i)` says (the markers a frame measures);
+    /// the others' positions and rows are left as they were.
+    ///
+    /// # Panics
+    /// If `pos.len() != pts.len()` or `jac.len() != 3 * pts.len()`.
+    pub fn points_jacobian_where(
+        &self,
+        data: &Data,
+        q: &Q,
+        pts: &[BodyPoint],
+        wanted: impl Fn(usize) -> bool,
+        pos: &mut [Point3<f64>],
+        jac: &mut [[f64; NQ]],
+    ) {
         assert_eq!(pos.len(), pts.len(), "one position per point");
         assert_eq!(jac.len(), 3 * pts.len(), "three Jacobian rows per point");
         for (i, pt) in pts.iter().enumerate() {
+            if !wanted(i) {
+                continue;
+            }
             let p = self.point_position(data, q, pt);
             pos[i] = p;
             let rows = &mut jac[3 * i..3 * i + 3];

@@ -40,6 +40,9 @@ pub struct Observations<'a> {
     pub points: &'a [BodyPoint],
     pub positions: &'a [Point3<f64>],
     pub visible: &'a [bool],
+    /// Markers with a position on this frame: the visible ones and those dropped as outliers
+    /// (their residual is still looked at); only these are linearised.
+    pub measured: &'a [bool],
     /// Weight of each marker's squared residual in the cost (positive).
     pub weights: &'a [f64],
 }
@@ -100,7 +103,14 @@ impl Linearisation {
 
     fn evaluate(&mut self, model: &Model, q: &Q, obs: &Observations, prior: Option<&Prior>) {
         model.forward_kinematics(&mut self.data, q);
-        model.points_jacobian(&self.data, q, obs.points, &mut self.pos, &mut self.jac);
+        model.points_jacobian_where(
+            &self.data,
+            q,
+            obs.points,
+            |i| obs.measured[i],
+            &mut self.pos,
+            &mut self.jac,
+        );
         let mut cost = 0.0;
         for i in 0..obs.points.len() {
             if obs.visible[i] {
@@ -333,8 +343,8 @@ impl GaussNewton {
         max2.sqrt()
     }
 
-    /// Distance model ↔ observed marker of each marker at the last linearisation [m] (also of
-    /// markers not visible, whose observed position may be stale: read with `visible`).
+    /// Distance model ↔ observed marker of a measured marker at the last linearisation [m]
+    /// (also of one not visible, dropped as an outlier).
     pub fn marker_residual(&self, obs: &Observations, i: usize) -> f64 {
         (self.current.pos[i] - obs.positions[i]).norm()
     }

@@ -161,6 +161,8 @@ pub struct Solver {
     labels_ok: bool,
     positions: Vec<Point3<f64>>,
     visible: Vec<bool>,
+    /// Markers with a position on this frame (visible, or dropped as outliers).
+    measured: Vec<bool>,
     last_visible: Vec<bool>,
     /// Fit weight of each marker (the set's weights).
     weights: Vec<f64>,
@@ -292,6 +294,7 @@ impl Solver {
             labels_ok: false,
             positions: vec![Point3::origin(); n],
             visible: vec![false; n],
+            measured: vec![false; n],
             last_visible: vec![false; n],
             weights,
             residuals: vec![f64::NAN; n],
@@ -722,6 +725,7 @@ impl Solver {
             points: &self.points,
             positions: &self.positions,
             visible: &self.visible,
+            measured: &self.measured,
             weights: &self.weights,
         };
         let normal = self.gn.normal_matrix_at(&self.model, q, &obs, free);
@@ -789,6 +793,7 @@ impl Solver {
             points: &self.points,
             positions: &self.positions,
             visible: &self.visible,
+            measured: &self.measured,
             weights: &self.weights,
         };
         self.gn.marker_residual(&obs, i) <= self.cfg.outlier_threshold_m
@@ -801,6 +806,7 @@ impl Solver {
             points: &self.points,
             positions: &self.positions,
             visible: &self.visible,
+            measured: &self.measured,
             weights: &self.weights,
         };
         let (mut worst, mut worst_r, mut sum2, mut n) = (None, 0.0, 0.0, 0usize);
@@ -870,6 +876,7 @@ impl Solver {
             points: &self.points,
             positions: &self.positions,
             visible: &self.visible,
+            measured: &self.measured,
             weights: &self.weights,
         };
         for i in 0..self.points.len() {
@@ -928,6 +935,7 @@ impl Solver {
                 }
             }
         }
+        self.measured.copy_from_slice(&self.visible);
         n
     }
 
@@ -1016,6 +1024,7 @@ impl Solver {
             points: &self.points,
             positions: &self.positions,
             visible: &self.visible,
+            measured: &self.measured,
             weights: &self.weights,
         };
         let prior = Prior {

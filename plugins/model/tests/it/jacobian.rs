@@ -51,3 +51,33 @@ fn jacobian_matches_central_differences_at_100_postures() {
     }
     assert!(worst <= 1e-6);
 }
+
+#[test]
+fn jacobian_of_some_points_is_theirs_and_leaves_the_others() {
+    let model = Model::bip2000();
+    let mut data = model.new_data();
+    let pts: Vec<BodyPoint> = (0..model.n_tags()).map(|t| model.tag_point(t)).collect();
+    let m = pts.len();
+    let q = random_q(&mut rng(11));
+    model.forward_kinematics(&mut data, &q);
+    let (mut pos, mut jac) = (vec![Point3::origin(); m], vec![[0.0; NQ]; 3 * m]);
+    model.points_jacobian(&data, &q, &pts, &mut pos, &mut jac);
+    let (mut some_pos, mut some_jac) =
+        (vec![Point3::new(9.0, 9.0, 9.0); m], vec![[7.0; NQ]; 3 * m]);
+    let wanted = |i: usize| i % 3 != 1;
+    model.points_jacobian_where(&data, &q, &pts, wanted, &mut some_pos, &mut some_jac);
+    for i in 0..m {
+        if wanted(i) {
+            assert_eq!(some_pos[i], pos[i]);
+            assert_eq!(some_jac[3 * i..3 * i + 3], jac[3 * i..3 * i + 3]);
+        } else {
+            assert_eq!(some_pos[i], Point3::new(9.0, 9.0, 9.0));
+            assert!(
+                some_jac[3 * i..3 * i + 3]
+                    .iter()
+                    .flatten()
+                    .all(|v| *v == 7.0)
+            );
+        }
+    }
+}
