@@ -25,6 +25,7 @@ use nalgebra::{SMatrix, SVector};
 use bip_model::{NQ, Q};
 
 use crate::angles::{difference, is_rotation, wrap, wrap_q};
+use crate::dot::dot;
 
 /// The ring buffer of recent fully observed postures.
 #[derive(Clone, Debug)]
@@ -129,13 +130,19 @@ impl History {
         &self.postures[self.slot(k)]
     }
 
-    /// Squared distance over the observed angles between sample `k` and `reference`, whose
-    /// unobserved directions are the first `n` columns of `basis` (orthonormal).
-    fn cost(&self, k: usize, reference: &Q, basis: &SMatrix<f64, NQ, NQ>, n: usize) -> f64 {
-        let d = self.angle_difference(self.posture(k), reference);
-        let mut c = d.norm_squared();
-        for j in 0..n {
-            let p = basis.column(j).dot(&d);
+    /// Squared distance over the observed angles between sample `k` and `reference`, less
+    /// its components along the unobserved `directions`.
+    fn cost(&self, k: usize, reference: &Q, directions: &Directions) -> f64 {
+        let (posture, m) = (self.posture(k), directions.m);
+        let mut d = [0.0; NQ];
+        for (c, &i) in directions.angles[..m].iter().enumerate() {
+            let x = posture[i] - reference[i];
+            d[c] = if is_rotation(i) { wrap(x) } else { x };
+        }
+        let d = &d[..m];
+        let mut c = dot(d, d);
+        for row in &directions.rows[..directions.n] {
+            let p = dot(&row[..m], d);
             c -= p * p;
         }
         c.max(0.0)
@@ -169,9 +176,10 @@ impl History {
         if observed == 0 {
             return None;
         }
+        let directions = Directions::new(&self.angles, basis, n);
         let (mut best, mut best_cost) = (0, f64::INFINITY);
         for k in 0..self.len {
-            let c = self.cost(k, prediction, basis, n);
+            let c = self.cost(k, prediction, &directions);
             if c < best_cost {
                 best = k;
                 best_cost = c;
@@ -192,8 +200,8 @@ impl History {
             && contiguous(best - 1, best)
             && contiguous(best, best + 1)
         {
-            let c0 = self.cost(best - 1, prediction, basis, n);
-            let c2 = self.cost(best + 1, prediction, basis, n);
+            let c0 = self.cost(best - 1, prediction, &directions);
+            let c2 = self.cost(best + 1, prediction, &directions);
             let curvature = c0 - 2.0 * best_cost + c2;
             if curvature > 0.0 {
                 let s = (0.5 * (c0 - c2) / curvature).clamp(-0.5, 0.5);
@@ -303,5 +311,37 @@ mod tests {
             h.matched_target(&prediction, &basis, 1, 0.05, &mut target)
                 .is_none()
         );
+    }
+}
+
+/// The unobserved directions of a match over the angles it compares, compact: each row a
+/// direction's components at those angles (the search's inner products run over these only).
+struct Directions {
+    /// The compared angles' indices in q, `angles[..m]`.
+    angles: [usize; NQ],
+    m: usize,
+    /// The first `n` columns of the basis at those angles, `rows[j][..m]`.
+    rows: [[f64; NQ]; NQ],
+    n: usize,
+}
+
+impl Directions {
+    fn new(compared: &[bool; NQ], basis: &SMatrix<f64, NQ, NQ>, n: usize) -> Self {
+        let mut d = Directions {
+            angles: [0; NQ],
+            m: 0,
+            rows: [[0.0; NQ]; NQ],
+            n,
+        };
+        for i in (0..NQ).filter(|&i| compared[i]) {
+            d.angles[d.m] = i;
+            d.m += 1;
+        }
+        for (j, row) in d.rows[..n].iter_mut().enumerate() {
+            for (c, &i) in d.angles[..d.m].iter().enumerate() {
+                row[c] = basis[(i, j)];
+            }
+        }
+        d
     }
 }

@@ -41,6 +41,7 @@ pub mod calibration;
 pub mod clinical;
 pub mod cold_start;
 pub mod config;
+mod dot;
 pub mod foot_flat;
 pub mod gauss_newton;
 pub mod history;
