@@ -785,9 +785,11 @@ impl Solver {
         o.converged && o.residual_max_m <= self.cfg.outlier_threshold_m
     }
 
-    /// Whether marker `i`, kept dropped from the last frame, lies within the outlier threshold
-    /// of the solution found without it (an absolute test only: a marker just above it stays
-    /// out rather than flipping in and out from frame to frame).
+    /// Whether marker `i`, kept dropped from the last frame, lies within its outlier threshold
+    /// ([`Solver::outlier_threshold`], the one that dropped it) of the solution found without
+    /// it (an absolute test only: a marker just above it stays out rather than flipping in and
+    /// out from frame to frame; taken back at the general threshold, a marker off its layout
+    /// was dropped again within the frame, three fits instead of one).
     fn fits_again(&self, i: usize) -> bool {
         let obs = Observations {
             points: &self.points,
@@ -796,7 +798,18 @@ impl Solver {
             measured: &self.measured,
             weights: &self.weights,
         };
-        self.gn.marker_residual(&obs, i) <= self.cfg.outlier_threshold_m
+        self.gn.marker_residual(&obs, i) <= self.outlier_threshold(i)
+    }
+
+    /// The residual beyond which marker `i` may be an outlier: lower for a marker off the
+    /// calibrated layout of its segment (its distance to a mate beyond the rigidity
+    /// tolerance), which is not where its segment is.
+    fn outlier_threshold(&self, i: usize) -> f64 {
+        if self.pair_counts[i].1 > 0 {
+            self.cfg.off_layout_outlier_m
+        } else {
+            self.cfg.outlier_threshold_m
+        }
     }
 
     /// The visible marker whose residual (at the last linearisation) exceeds the outlier
@@ -821,16 +834,7 @@ impl Solver {
                 }
             }
         }
-        // A marker off the calibrated layout of its segment (its distance to a mate beyond the
-        // rigidity tolerance) is not where its segment is: a lower threshold.
-        let threshold = |i: usize| {
-            if self.pair_counts[i].1 > 0 {
-                self.cfg.off_layout_outlier_m
-            } else {
-                self.cfg.outlier_threshold_m
-            }
-        };
-        if n < 2 || worst.is_none_or(|i| worst_r <= threshold(i)) {
+        if n < 2 || worst.is_none_or(|i| worst_r <= self.outlier_threshold(i)) {
             return None;
         }
         let others = ((sum2 - worst_r * worst_r).max(0.0) / (n - 1) as f64).sqrt();

@@ -399,7 +399,10 @@ fn walking2_keeps_rigid_markers() {
     let (_, postures) = solve_trial_calibrated_on(&set, &trial, 300, &trial);
     // RTH3 stays within 1 mm of its calibrated distance to RTH1 on frames 271–343; dropped as
     // an outlier on 271, it was kept out on all of them (the fit without it, the right thigh
-    // then held by the prior, ended up to 345 mm from it) until the rigidity guard.
+    // then held by the prior, ended up to 345 mm from it) until the rigidity guard. What is
+    // dropped now: LTH1 on 614–615 and RMFC, off its foot's layout, on 654–667 (16 frames;
+    // RMFC came back at 50 mm on 658, to be dropped again at 25 mm, until the threshold that
+    // takes a marker back became the one that dropped it).
     let outliers: u32 = postures.iter().map(|p| p.report.outliers).sum();
-    assert!(outliers <= 10, "{outliers} markers dropped as outliers");
+    assert!(outliers <= 20, "{outliers} markers dropped as outliers");
 }
