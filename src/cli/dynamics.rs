@@ -29,9 +29,9 @@ pub enum DynamicsCommand {
 pub struct InverseArgs {
     /// Posture CSV (`time,q1,…,q25`, as `solve` writes) or a recording (.c3d, .trc, .csv).
     pub input: PathBuf,
-    /// Subject file from `bipmirror calibrate`, to solve a recording with (as `solve --subject`).
-    #[arg(long, value_name = "SUBJECT.ron")]
-    pub subject: Option<PathBuf>,
+    /// The subject to solve a recording with (as `solve`).
+    #[command(flatten)]
+    pub subject: super::solve::SubjectArgs,
     /// Output CSV: time, tau1..tau21, per foot grf and cop, res_fx..res_mz, zmp_x, zmp_z.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -59,7 +59,7 @@ pub fn run(a: DynamicsArgs) -> CliResult {
 
 fn run_inverse(a: InverseArgs) -> CliResult {
     let model = Model::bip2000();
-    let (series, _) = load_postures(&a.input, a.subject.as_deref())?;
+    let (series, _) = load_postures(&a.input, &a.subject)?;
     let cfg = InverseConfig {
         cutoff_hz: a.cutoff,
         mu: a.mu,
@@ -101,7 +101,7 @@ fn run_inverse(a: InverseArgs) -> CliResult {
 /// are one line naming the file (and the row).
 pub fn load_postures(
     path: &Path,
-    subject: Option<&Path>,
+    subject: &super::solve::SubjectArgs,
 ) -> Result<(PostureSeries, Option<Vec<bool>>), CliError> {
     if let Some(series) = crate::pipeline::postures::read(path, &bip_model::Model::bip2000())? {
         return Ok((series, None));

@@ -25,9 +25,9 @@ use crate::pipeline::simulation::GainsPreset;
 pub struct SimulateArgs {
     /// Posture CSV (`time,q1..q25`, as `solve` writes) or a recording (.c3d, .trc, .csv).
     pub input: PathBuf,
-    /// Subject file from `bipmirror calibrate`, to solve a recording with (as `solve --subject`).
-    #[arg(long, value_name = "SUBJECT.ron")]
-    pub subject: Option<PathBuf>,
+    /// The subject to solve a recording with (as `solve`).
+    #[command(flatten)]
+    pub subject: super::solve::SubjectArgs,
     /// CSV of the simulated frames.
     #[arg(short, long, value_name = "OUTPUT.csv")]
     pub output: Option<PathBuf>,
@@ -99,7 +99,7 @@ struct Run {
 
 pub fn run(a: SimulateArgs) -> CliResult {
     let input = a.input.display().to_string();
-    let (series, determined) = super::dynamics::load_postures(&a.input, a.subject.as_deref())?;
+    let (series, determined) = super::dynamics::load_postures(&a.input, &a.subject)?;
     let (series, untracked) = tracked_rows(&input, series, determined.as_deref(), !a.json);
     let model = Model::bip2000();
     let Tracked {

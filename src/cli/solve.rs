@@ -48,14 +48,8 @@ pub struct SolveArgs {
     /// marker-set file (RON); detected from the labels when omitted (report13 for --synthetic).
     #[arg(long)]
     pub markers: Option<String>,
-    /// Subject file from `bipmirror calibrate` (dimensions and marker offsets; its marker set
-    /// unless --markers names one).
-    #[arg(long, value_name = "SUBJECT.ron")]
-    pub subject: Option<PathBuf>,
-    /// Keep the subject's marker offsets as given: do not place again on the recording the
-    /// markers of segments whose layout in it differs from the subject's.
-    #[arg(long, requires = "subject")]
-    pub subject_offsets_as_given: bool,
+    #[command(flatten)]
+    pub subject: SubjectArgs,
     /// Body dimensions: estimated on every frame, or calibrated once on the first frames.
     #[arg(long, value_enum, default_value_t = DimsArg::Calibrated)]
     pub dims: DimsArg,
@@ -230,11 +224,26 @@ type Solved = (
     Vec<ReplacedSegment>,
 );
 
+/// The subject of a recording, for the commands that solve one (`solve`, `simulate`,
+/// `dynamics inverse`).
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct SubjectArgs {
+    /// Subject file from `bipmirror calibrate`: the dimensions, the marker offsets and the
+    /// marker set (`solve --markers` names another).
+    #[arg(long, value_name = "SUBJECT.ron")]
+    pub subject: Option<PathBuf>,
+    /// Keep the subject's marker offsets as given: do not place again on the recording the
+    /// markers of segments whose layout in it differs from the subject's.
+    #[arg(long, requires = "subject")]
+    pub subject_offsets_as_given: bool,
+}
+
 /// Solves every frame of the input of `a` (calibrating first when asked): the frames, the
 /// solver after the last frame, one posture per frame, each marker's residual statistics and
 /// the segments whose markers were placed again.
 fn solve_all(a: &SolveArgs, model: &Arc<Model>) -> Result<Solved, Box<dyn std::error::Error>> {
     let subject = a
+        .subject
         .subject
         .as_deref()
         .map(bip_posture::Subject::load)
@@ -252,7 +261,7 @@ fn solve_all(a: &SolveArgs, model: &Arc<Model>) -> Result<Solved, Box<dyn std::e
     let plan = RecordingPlan {
         markers,
         subject,
-        offsets_as_given: a.subject_offsets_as_given,
+        offsets_as_given: a.subject.subject_offsets_as_given,
         cfg: solver_config(a, input.frames.len())?,
     };
     let mut ready = RecordingSolver::new(model, &plan, &input.labels)?;
@@ -320,7 +329,7 @@ fn solve_all(a: &SolveArgs, model: &Arc<Model>) -> Result<Solved, Box<dyn std::e
 /// posture CSV or any recording"; with `subject`, as `solve --subject` does.
 pub fn solve_recording(
     path: &Path,
-    subject: Option<&Path>,
+    subject: &SubjectArgs,
 ) -> Result<(Vec<f64>, Vec<Q>, Vec<bool>), Box<dyn std::error::Error>> {
     use clap::{Args, FromArgMatches};
     let mut argv = vec![
@@ -330,8 +339,11 @@ pub fn solve_recording(
         OsStr::new("unused.csv"),
         OsStr::new("--json"),
     ];
-    if let Some(s) = subject {
+    if let Some(s) = &subject.subject {
         argv.extend([OsStr::new("--subject"), s.as_os_str()]);
+    }
+    if subject.subject_offsets_as_given {
+        argv.push(OsStr::new("--subject-offsets-as-given"));
     }
     let matches =
         SolveArgs::augment_args(clap::Command::new("solve")).try_get_matches_from(argv)?;

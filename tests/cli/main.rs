@@ -367,6 +367,28 @@ fn subject01_contacts_follow_its_force_plates() {
     // Both acromia off the static layout (to each other by 77 mm): outliers from 25 mm, never
     // used.
     assert!(right.0 == 0 && left.0 == 0, "{right:?} {left:?}");
+    // `simulate` (and `dynamics inverse`, the same loader) solves the walk as `solve` does,
+    // with the offsets placed again or, told so, as given: another trunk, another pelvis path.
+    let pelvis = |extra: &[&str]| {
+        let mut args = vec!["simulate", &walk, "--subject", &s01, "--json"];
+        args.extend(extra);
+        let out = bipmirror(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        j["tracking"]["pelvis_rms_m"].as_f64().expect("pelvis RMS")
+    };
+    let (placed, given) = (pelvis(&[]), pelvis(&["--subject-offsets-as-given"]));
+    assert!(
+        (placed - given).abs() > 2e-4 && placed.max(given) < 0.01,
+        "pelvis RMS {placed} m placed again, {given} m as given"
+    );
+    let out = bipmirror(&["simulate", &walk, "--subject-offsets-as-given"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--subject"), "{err}");
     let out = bipmirror(&[
         "dynamics",
         "inverse",
