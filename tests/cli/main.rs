@@ -14,6 +14,17 @@ fn bipmirror(args: &[&str]) -> Output {
         .expect("run bipmirror")
 }
 
+/// Runs bipmirror, which must succeed, and reads its standard output as JSON.
+fn json_of(args: &[&str]) -> serde_json::Value {
+    let out = bipmirror(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
 /// A posture CSV header (`time,q1..q25`) and `rows` rows of the standing posture, 100 Hz.
 fn postures(rows: usize) -> String {
     let mut s = String::from("time");
@@ -329,13 +340,7 @@ fn subject01_contacts_follow_its_force_plates() {
     let solved = |extra: &[&str]| {
         let mut args = vec!["solve", &walk, "--subject", &s01, "-o", &scratch, "--json"];
         args.extend(extra);
-        let out = bipmirror(&args);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        let j = json_of(&args);
         let marker = |label: &str| {
             let m = j["markers"]
                 .as_array()
@@ -372,14 +377,9 @@ fn subject01_contacts_follow_its_force_plates() {
     let pelvis = |extra: &[&str]| {
         let mut args = vec!["simulate", &walk, "--subject", &s01, "--json"];
         args.extend(extra);
-        let out = bipmirror(&args);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-        j["tracking"]["pelvis_rms_m"].as_f64().expect("pelvis RMS")
+        json_of(&args)["tracking"]["pelvis_rms_m"]
+            .as_f64()
+            .expect("pelvis RMS")
     };
     let (placed, given) = (pelvis(&[]), pelvis(&["--subject-offsets-as-given"]));
     assert!(
