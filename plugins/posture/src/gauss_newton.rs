@@ -343,10 +343,10 @@ impl GaussNewton {
         max2.sqrt()
     }
 
-    /// Distance model ↔ observed marker of a measured marker at the last linearisation [m]
-    /// (also of one not visible, dropped as an outlier).
-    pub fn marker_residual(&self, obs: &Observations, i: usize) -> f64 {
-        (self.current.pos[i] - obs.positions[i]).norm()
+    /// Distance of measured marker `i` (visible, or dropped as an outlier), observed at
+    /// `observed`, to its model position at the last linearisation [m].
+    pub fn marker_residual(&self, i: usize, observed: &Point3<f64>) -> f64 {
+        (self.current.pos[i] - observed).norm()
     }
 
     /// Residual statistics at the current linearisation; returns the largest residual.

@@ -136,8 +136,7 @@ impl History {
         let (posture, m) = (self.posture(k), directions.m);
         let mut d = [0.0; NQ];
         for (c, &i) in directions.angles[..m].iter().enumerate() {
-            let x = posture[i] - reference[i];
-            d[c] = if is_rotation(i) { wrap(x) } else { x };
+            d[c] = angle_delta(i, posture, reference);
         }
         let d = &d[..m];
         let mut c = dot(d, d);
@@ -150,10 +149,12 @@ impl History {
 
     /// `a − b` over the angle entries (zero elsewhere; pelvis rotations wrapped).
     fn angle_difference(&self, a: &Q, b: &Q) -> SVector<f64, NQ> {
-        SVector::from_fn(|i, _| match (self.angles[i], is_rotation(i)) {
-            (false, _) => 0.0,
-            (true, false) => a[i] - b[i],
-            (true, true) => wrap(a[i] - b[i]),
+        SVector::from_fn(|i, _| {
+            if self.angles[i] {
+                angle_delta(i, a, b)
+            } else {
+                0.0
+            }
         })
     }
 
@@ -312,6 +313,12 @@ mod tests {
                 .is_none()
         );
     }
+}
+
+/// `a[i] − b[i]`, wrapped for a pelvis rotation.
+fn angle_delta(i: usize, a: &Q, b: &Q) -> f64 {
+    let d = a[i] - b[i];
+    if is_rotation(i) { wrap(d) } else { d }
 }
 
 /// The unobserved directions of a match over the angles it compares, compact: each row a

@@ -791,14 +791,7 @@ impl Solver {
     /// out from frame to frame; taken back at the general threshold, a marker off its layout
     /// was dropped again within the frame, three fits instead of one).
     fn fits_again(&self, i: usize) -> bool {
-        let obs = Observations {
-            points: &self.points,
-            positions: &self.positions,
-            visible: &self.visible,
-            measured: &self.measured,
-            weights: &self.weights,
-        };
-        self.gn.marker_residual(&obs, i) <= self.outlier_threshold(i)
+        self.gn.marker_residual(i, &self.positions[i]) <= self.outlier_threshold(i)
     }
 
     /// The residual beyond which marker `i` may be an outlier: lower for a marker off the
@@ -815,17 +808,10 @@ impl Solver {
     /// The visible marker whose residual (at the last linearisation) exceeds the outlier
     /// threshold and three times the RMS of the other visible markers' residuals.
     fn outlier(&self) -> Option<usize> {
-        let obs = Observations {
-            points: &self.points,
-            positions: &self.positions,
-            visible: &self.visible,
-            measured: &self.measured,
-            weights: &self.weights,
-        };
         let (mut worst, mut worst_r, mut sum2, mut n) = (None, 0.0, 0.0, 0usize);
         for i in 0..self.points.len() {
             if self.visible[i] {
-                let r = self.gn.marker_residual(&obs, i);
+                let r = self.gn.marker_residual(i, &self.positions[i]);
                 sum2 += r * r;
                 n += 1;
                 if r > worst_r {
@@ -876,16 +862,9 @@ impl Solver {
 
     /// Keeps the residual of each used marker of the last linearisation (NaN for the others).
     fn store_residuals(&mut self) {
-        let obs = Observations {
-            points: &self.points,
-            positions: &self.positions,
-            visible: &self.visible,
-            measured: &self.measured,
-            weights: &self.weights,
-        };
         for i in 0..self.points.len() {
             self.residuals[i] = if self.visible[i] {
-                self.gn.marker_residual(&obs, i)
+                self.gn.marker_residual(i, &self.positions[i])
             } else {
                 f64::NAN
             };
