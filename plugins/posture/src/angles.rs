@@ -17,6 +17,9 @@ pub fn is_rotation(i: usize) -> bool {
 /// `a` wrapped to (−π, π].
 #[inline]
 pub fn wrap(a: f64) -> f64 {
+    if a > -PI && a <= PI {
+        return a;
+    }
     let w = (a + PI).rem_euclid(TAU) - PI;
     if w <= -PI { w + TAU } else { w }
 }

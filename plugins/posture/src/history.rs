@@ -38,6 +38,48 @@ pub struct History {
     step_s: f64,
     /// Which q entries are angles (the only ones compared: translations drift with walking).
     angles: [bool; NQ],
+    /// Each sample's angles alone, packed (`compared[..]` order), for the search.
+    packed: Vec<[f64; NQ]>,
+    compared: Compared,
+}
+
+/// The compared angles: their indices in q (`index[..m]`) and which of them wrap.
+#[derive(Clone, Copy, Debug)]
+struct Compared {
+    index: [usize; NQ],
+    m: usize,
+    /// Positions in `index[..m]` of the pelvis rotations.
+    wrapped: [usize; NQ],
+    n_wrapped: usize,
+}
+
+impl Compared {
+    fn new(angles: &[bool; NQ]) -> Self {
+        let mut c = Compared {
+            index: [0; NQ],
+            m: 0,
+            wrapped: [0; NQ],
+            n_wrapped: 0,
+        };
+        for i in (0..NQ).filter(|&i| angles[i]) {
+            if is_rotation(i) {
+                c.wrapped[c.n_wrapped] = c.m;
+                c.n_wrapped += 1;
+            }
+            c.index[c.m] = i;
+            c.m += 1;
+        }
+        c
+    }
+
+    /// The compared angles of `q`, packed.
+    fn pack(&self, q: &Q) -> [f64; NQ] {
+        let mut p = [0.0; NQ];
+        for (c, &i) in self.index[..self.m].iter().enumerate() {
+            p[c] = q[i];
+        }
+        p
+    }
 }
 
 /// A past posture matched to the prediction.
@@ -64,6 +106,8 @@ impl History {
             len: 0,
             step_s,
             angles,
+            packed: vec![[0.0; NQ]; capacity],
+            compared: Compared::new(&angles),
         }
     }
 
@@ -109,6 +153,7 @@ impl History {
         let slot = (self.head + self.len) % capacity;
         self.times[slot] = t;
         self.postures[slot] = *q;
+        self.packed[slot] = self.compared.pack(q);
         if self.len < capacity {
             self.len += 1;
         } else {
@@ -130,21 +175,18 @@ impl History {
         &self.postures[self.slot(k)]
     }
 
-    /// Squared distance over the observed angles between sample `k` and `reference`, less
-    /// its components along the unobserved `directions`.
-    fn cost(&self, k: usize, reference: &Q, directions: &Directions) -> f64 {
-        let (posture, m) = (self.posture(k), directions.m);
+    /// Squared distance over the observed angles between sample `k` and the packed `reference`,
+    /// less its components along the unobserved `directions`.
+    fn cost(&self, k: usize, reference: &[f64; NQ], directions: &Directions) -> f64 {
+        let (sample, c) = (&self.packed[self.slot(k)], &self.compared);
         let mut d = [0.0; NQ];
-        for (c, &i) in directions.angles[..m].iter().enumerate() {
-            d[c] = angle_delta(i, posture, reference);
+        for a in 0..c.m {
+            d[a] = sample[a] - reference[a];
         }
-        let d = &d[..m];
-        let mut c = dot(d, d);
-        for row in &directions.rows[..directions.n] {
-            let p = dot(&row[..m], d);
-            c -= p * p;
+        for &a in &c.wrapped[..c.n_wrapped] {
+            d[a] = wrap(d[a]);
         }
-        c.max(0.0)
+        directions.observed_norm2(&d[..c.m])
     }
 
     /// `a − b` over the angle entries (zero elsewhere; pelvis rotations wrapped).
@@ -177,10 +219,11 @@ impl History {
         if observed == 0 {
             return None;
         }
-        let directions = Directions::new(&self.angles, basis, n);
+        let directions = Directions::new(&self.compared, basis, n);
+        let reference = self.compared.pack(prediction);
         let (mut best, mut best_cost) = (0, f64::INFINITY);
         for k in 0..self.len {
-            let c = self.cost(k, prediction, &directions);
+            let c = self.cost(k, &reference, &directions);
             if c < best_cost {
                 best = k;
                 best_cost = c;
@@ -201,8 +244,8 @@ impl History {
             && contiguous(best - 1, best)
             && contiguous(best, best + 1)
         {
-            let c0 = self.cost(best - 1, prediction, &directions);
-            let c2 = self.cost(best + 1, prediction, &directions);
+            let c0 = self.cost(best - 1, &reference, &directions);
+            let c2 = self.cost(best + 1, &reference, &directions);
             let curvature = c0 - 2.0 * best_cost + c2;
             if curvature > 0.0 {
                 let s = (0.5 * (c0 - c2) / curvature).clamp(-0.5, 0.5);
@@ -321,34 +364,57 @@ fn angle_delta(i: usize, a: &Q, b: &Q) -> f64 {
     if is_rotation(i) { wrap(d) } else { d }
 }
 
-/// The unobserved directions of a match over the angles it compares, compact: each row a
-/// direction's components at those angles (the search's inner products run over these only).
+/// The unobserved directions of a match over the angles it compares, packed: the search's
+/// inner products run over these only.
 struct Directions {
-    /// The compared angles' indices in q, `angles[..m]`.
-    angles: [usize; NQ],
-    m: usize,
-    /// The first `n` columns of the basis at those angles, `rows[j][..m]`.
+    /// The first `n` columns of the basis at the compared angles, `rows[j][..m]`.
     rows: [[f64; NQ]; NQ],
     n: usize,
+    /// With many directions, the quadratic form of the search instead: the lower triangle of
+    /// I − RᵀR (R the rows above), its off-diagonal entries doubled (`gram[a][..=a]`).
+    gram: Option<[[f64; NQ]; NQ]>,
 }
 
 impl Directions {
-    fn new(compared: &[bool; NQ], basis: &SMatrix<f64, NQ, NQ>, n: usize) -> Self {
-        let mut d = Directions {
-            angles: [0; NQ],
-            m: 0,
-            rows: [[0.0; NQ]; NQ],
-            n,
-        };
-        for i in (0..NQ).filter(|&i| compared[i]) {
-            d.angles[d.m] = i;
-            d.m += 1;
-        }
-        for (j, row) in d.rows[..n].iter_mut().enumerate() {
-            for (c, &i) in d.angles[..d.m].iter().enumerate() {
+    fn new(compared: &Compared, basis: &SMatrix<f64, NQ, NQ>, n: usize) -> Self {
+        let m = compared.m;
+        let mut rows = [[0.0; NQ]; NQ];
+        for (j, row) in rows[..n].iter_mut().enumerate() {
+            for (c, &i) in compared.index[..m].iter().enumerate() {
                 row[c] = basis[(i, j)];
             }
         }
-        d
+        // ‖d‖² − Σ (r·d)² takes m(n + 1) products a sample, the triangle m(m + 1)/2.
+        let gram = (2 * (n + 1) > m + 1).then(|| {
+            let mut g = [[0.0; NQ]; NQ];
+            for a in 0..m {
+                for b in 0..=a {
+                    let rr: f64 = rows[..n].iter().map(|r| r[a] * r[b]).sum();
+                    let v = if a == b { 1.0 - rr } else { -2.0 * rr };
+                    g[a][b] = v;
+                }
+            }
+            g
+        });
+        Directions { rows, n, gram }
+    }
+
+    /// ‖d‖² less the squares of its components along the directions, for the packed angle
+    /// differences `d` (non-negative).
+    fn observed_norm2(&self, d: &[f64]) -> f64 {
+        let c = match &self.gram {
+            Some(g) => (0..d.len())
+                .map(|a| d[a] * dot(&g[a][..=a], &d[..=a]))
+                .sum(),
+            None => {
+                let mut c = dot(d, d);
+                for row in &self.rows[..self.n] {
+                    let p = dot(&row[..d.len()], d);
+                    c -= p * p;
+                }
+                c
+            }
+        };
+        c.max(0.0)
     }
 }

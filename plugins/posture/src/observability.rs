@@ -6,11 +6,14 @@
 //! a large multiple of the identity, so the remaining spectrum is exactly that of the estimated
 //! block. The usual frame takes a fast path: block inverse iteration on the three smallest
 //! eigenpairs through a Cholesky factor, warm-started from the previous frame's vectors (two
-//! iterations, Rayleigh-Ritz, residual check). The full symmetric eigendecomposition runs on
-//! the first frame, after [`Observability::invalidate`] (a new occlusion pattern), when the fast
-//! path does not converge, and whenever some direction is unobserved (to span all of them); it
-//! runs at once after an analysis that found [`N_SINGULAR`] or more directions unobserved or
-//! damped (then the fast path, which spans that many, could not do).
+//! iterations, Rayleigh-Ritz, residual check), then certified: a Cholesky factor of JᵀJ
+//! shifted past the third Ritz value, the three found directions lifted, proves that no other
+//! eigenvalue lies below (so a warm start from another occlusion pattern, which could miss a
+//! direction the new one leaves weak, is safe). The full symmetric eigendecomposition runs on
+//! the first frame, when the fast path does not converge or is not certified, and whenever some
+//! direction is unobserved (to span all of them); it runs at once after an analysis that found
+//! [`N_SINGULAR`] or more directions unobserved or damped (then the fast path, which spans that
+//! many, could not do).
 //! Unknowns that no visible marker moves (an exactly zero row of JᵀJ) are split off first and
 //! reported unobserved along their own axes, so a lower-body recording (no trunk marker) keeps
 //! the fast path. The rank counts singular values above `rank_tolerance · √trace(JᵀJ)` (√trace is within a
@@ -31,7 +34,7 @@
 //! the same markers while the angles have moved by less than [`KEEP_ANGLE_RAD`] since it:
 //! [`Kept`] holds it for up to [`KEEP_USES`] uses.
 
-use nalgebra::{Matrix4, SMatrix, SymmetricEigen, Vector4};
+use nalgebra::{Matrix4, SMatrix, SVector, SymmetricEigen, Vector4};
 
 use bip_model::{DIMS_START, NQ, Q, is_angle};
 
@@ -80,9 +83,11 @@ pub struct Observability {
 /// Vectors of the block inverse iteration (the reported ones plus a guard).
 const BLOCK: usize = N_SINGULAR + 1;
 /// Block inverse iterations of the fast path at most, and the relative residual it accepts
-/// on the reported eigenpairs (a Ritz value is within the residual norm of an eigenvalue).
+/// on the reported eigenpairs (a Ritz value is within the residual norm r of an eigenvalue,
+/// and within r²/gap in practice: 1 % of residual leaves the singular values far more accurate
+/// than reported; that they are the smallest is certified apart).
 const FAST_ITERATIONS: usize = 4;
-const FAST_RESIDUAL: f64 = 1e-3;
+const FAST_RESIDUAL: f64 = 1e-2;
 /// Directions with a singular value below this many damping scales λ are damped.
 pub const DAMPING_RANGE: f64 = 3.0;
 
@@ -200,11 +205,6 @@ impl Observability {
             basis_valid: false,
             many_weak: false,
         }
-    }
-
-    /// Forgets the warm start: the next analysis takes the full path.
-    pub fn invalidate(&mut self) {
-        self.basis_valid = false;
     }
 
     /// Orthogonal projector (Σ v vᵀ) onto the unobserved directions of the last analysis;
@@ -375,10 +375,37 @@ impl Observability {
             });
             if converged {
                 self.basis = v;
-                return Some([lambda[0], lambda[1], lambda[2]]);
+                return self
+                    .certified(lambda)
+                    .then_some([lambda[0], lambda[1], lambda[2]]);
             }
         }
         None
+    }
+
+    /// Whether the reported Ritz pairs (the first [`N_SINGULAR`] columns of the basis, Ritz
+    /// values `ritz`, ascending, the guard's last) are the smallest eigenpairs: the scratch
+    /// matrix S shifted by τ between the last reported value and the guard's, with the
+    /// reported directions lifted by trace(S), is positive definite (Cholesky), so every
+    /// direction orthogonal to them has a Rayleigh quotient above τ, and by min-max the next
+    /// eigenvalue lies above τ. A start from another occlusion pattern's basis, which might
+    /// miss a direction the new pattern leaves weak, is safe: the check then fails.
+    fn certified(&self, ritz: [f64; BLOCK]) -> bool {
+        let (last, guard) = (ritz[N_SINGULAR - 1], ritz[BLOCK - 1]);
+        if !(guard > last) {
+            return false;
+        }
+        let tau = last + 0.5 * (guard - last);
+        let mut shifted = self.scratch;
+        let lift = shifted.trace();
+        for k in 0..N_SINGULAR {
+            let v = self.basis.column(k);
+            shifted.ger(lift, &v, &v, 1.0);
+        }
+        for i in 0..NQ {
+            shifted[(i, i)] -= tau;
+        }
+        shifted.cholesky().is_some()
     }
 
     /// Full eigendecomposition: spectrum, unobserved and damped directions, and a new
@@ -556,6 +583,36 @@ mod tests {
         kept.keep(a, &q, &visible, &free, 0.0);
         kept.forget();
         assert_eq!(kept.get(&q, &visible, &free, 0.0), None, "forgotten");
+    }
+
+    #[test]
+    fn a_weak_direction_the_warm_start_misses_is_found() {
+        // Diagonal: inverse iteration from the basis of the four smallest axes stays in their
+        // span exactly, converges at once, and would report them. The new weakest axis (q11,
+        // σ = 0.5, another occlusion pattern's) must come out all the same.
+        let cfg = SolverConfig::default();
+        let all = [true; NQ];
+        let before =
+            SMatrix::<f64, NQ, NQ>::from_diagonal(&SVector::from_fn(|i, _| (1 + i) as f64));
+        let mut obs = Observability::new();
+        obs.analyse(&before, &all, &cfg, 0.0);
+        assert!(obs.basis_valid);
+        let mut after = before;
+        after[(10, 10)] = 0.25;
+        let a = obs.analyse(&after, &all, &cfg, 0.0);
+        let expected = [0.5, 1.0, 2f64.sqrt()];
+        for k in 0..N_SINGULAR {
+            assert!(
+                (a.smallest_singular[k] - expected[k]).abs() < 1e-9,
+                "{:?}",
+                a.smallest_singular
+            );
+        }
+        // And on the unchanged matrix the fast path, certified, reports the same.
+        let again = obs.analyse(&after, &all, &cfg, 0.0);
+        for k in 0..N_SINGULAR {
+            assert!((again.smallest_singular[k] - expected[k]).abs() < 1e-6);
+        }
     }
 
     #[test]

@@ -720,7 +720,6 @@ impl Solver {
     /// The observability analysis at `q`, from scratch, and its prior; kept, so that a fit
     /// that ends near `q` uses it again ([`Solver::analysis_of`]).
     fn analyse_at(&mut self, q: &Q, free: &[bool; NQ], lambda: f64) {
-        self.observability.invalidate();
         let obs = Observations {
             points: &self.points,
             positions: &self.positions,
