@@ -13,7 +13,10 @@
 //! rotations have no bounds and are wrapped. All buffers are sized once: no allocation.
 //!
 //! The iteration stops when the residual vanishes, the step is negligible, the next step would
-//! lower the cost by less than `decrease_tolerance` of it, or an accepted undamped step moved no
+//! lower the cost by less than `decrease_tolerance` of it or would move the solution by less than
+//! [`SIGNIFICANT_STEP`] of its uncertainty (squared, in standard deviations that the residual
+//! variance per degree of freedom gives: a flat valley of few markers, where the model promises
+//! decreases of 0.1 % that the next step then misses), or an accepted undamped step moved no
 //! marker by more than `step_fraction` of the residual RMS (on real markers, whose residual
 //! never vanishes, this last one saves the iteration that would only find the step small), or
 //! an accepted step, undamped or nearly, lowered the cost by less than [`STALL_FRACTION`] of it
@@ -66,6 +69,10 @@ pub struct Settings<'a> {
     /// Converged after an undamped step that moved no marker by more than this fraction of
     /// the residual RMS after it.
     pub step_fraction: f64,
+    /// Degrees of freedom the markers leave to the residual (3 per marker less the observed
+    /// unknowns; 0: unknown): the residual's variance per degree of freedom is the scale of
+    /// [`SIGNIFICANT_STEP`].
+    pub residual_dof: usize,
 }
 
 /// What a solve did.
@@ -82,46 +89,70 @@ pub struct Outcome {
     pub bound_blocked: bool,
 }
 
-/// Linearisation of T(q) at one q: the model workspace, positions and Jacobian.
+/// Linearisation of T(q) at one q: the model workspace, positions and Jacobian (computed only
+/// when asked for: a rejected step, or the last of a fit, needs none).
 #[derive(Clone, Debug)]
 struct Linearisation {
     data: Data,
+    q: Q,
     pos: Vec<Point3<f64>>,
     jac: Vec<[f64; NQ]>,
+    /// `jac` is that of `q`.
+    linearised: bool,
     cost: f64,
+    /// The markers' part of `cost` (the prior's left out).
+    marker_cost: f64,
 }
 
 impl Linearisation {
     fn new(model: &Model, n: usize) -> Self {
         Linearisation {
             data: model.new_data(),
+            q: [0.0; NQ],
             pos: vec![Point3::origin(); n],
             jac: vec![[0.0; NQ]; 3 * n],
+            linearised: false,
             cost: 0.0,
+            marker_cost: 0.0,
         }
     }
 
+    /// The measured markers' positions and the cost at `q`.
     fn evaluate(&mut self, model: &Model, q: &Q, obs: &Observations, prior: Option<&Prior>) {
         model.forward_kinematics(&mut self.data, q);
-        model.points_jacobian_where(
-            &self.data,
-            q,
-            obs.points,
-            |i| obs.measured[i],
-            &mut self.pos,
-            &mut self.jac,
-        );
+        self.q = *q;
+        self.linearised = false;
         let mut cost = 0.0;
         for i in 0..obs.points.len() {
+            if obs.measured[i] {
+                self.pos[i] = model.point_position(&self.data, q, &obs.points[i]);
+            }
             if obs.visible[i] {
                 cost += obs.weights[i] * (self.pos[i] - obs.positions[i]).norm_squared();
             }
         }
+        self.marker_cost = 0.5 * cost;
         if let Some(p) = prior {
             let d = SVector::<f64, NQ>::from(difference(q, p.target));
             cost += d.dot(&(p.weight * d));
         }
         self.cost = 0.5 * cost;
+    }
+
+    /// The Jacobian of the measured markers at the evaluated `q`.
+    fn linearise(&mut self, model: &Model, obs: &Observations) {
+        if self.linearised {
+            return;
+        }
+        model.points_jacobian_where(
+            &self.data,
+            &self.q,
+            obs.points,
+            |i| obs.measured[i],
+            &mut self.pos,
+            &mut self.jac,
+        );
+        self.linearised = true;
     }
 }
 
@@ -134,6 +165,8 @@ pub struct GaussNewton {
     normal: SMatrix<f64, NQ, NQ>,
     /// Row-major lower triangle of JᵀJ while it is summed.
     accumulator: [[f64; NQ]; NQ],
+    /// Jᵀ W (T(q) − T_obs) over the free unknowns, at the linearisation of `normal`.
+    marker_gradient: SVector<f64, NQ>,
     h: SMatrix<f64, NQ, NQ>,
     g: SVector<f64, NQ>,
     lo: SVector<f64, NQ>,
@@ -150,6 +183,9 @@ const MU_MIN: f64 = 5e-7;
 /// A solve at a bound is blocked when the step without bounds would lower the cost by more than
 /// this fraction of it.
 pub const BLOCKED_FRACTION: f64 = 0.01;
+/// An undamped step shorter than this many (squared) standard deviations of the solution, as
+/// the residuals measure it, is not taken: the fit has converged as far as the markers tell.
+pub const SIGNIFICANT_STEP: f64 = 0.05;
 /// A step taken with at most [`MU_START`] of damping that lowered the cost by less than this
 /// fraction of it ends the fit.
 pub const STALL_FRACTION: f64 = 1e-4;
@@ -163,6 +199,7 @@ impl GaussNewton {
             qp: BoxQp::new(),
             normal: SMatrix::zeros(),
             accumulator: [[0.0; NQ]; NQ],
+            marker_gradient: SVector::zeros(),
             h: SMatrix::zeros(),
             g: SVector::zeros(),
             lo: SVector::zeros(),
@@ -180,7 +217,7 @@ impl GaussNewton {
         free: &[bool; NQ],
     ) -> &SMatrix<f64, NQ, NQ> {
         self.current.evaluate(model, q, obs, None);
-        self.build_normal(obs, free);
+        self.build_normal(model, obs, free);
         &self.normal
     }
 
@@ -214,10 +251,10 @@ impl GaussNewton {
         while !converged && (outcome.iterations as usize) < settings.max_iterations {
             outcome.iterations += 1;
             if stale {
-                self.build_normal(obs, settings.free);
+                self.build_normal(model, obs, settings.free);
                 stale = false;
             }
-            self.build_subproblem(obs, prior, settings, q, mu);
+            self.build_subproblem(prior, settings, q, mu);
             let mut step = SVector::<f64, NQ>::zeros();
             let solved = self
                 .qp
@@ -228,7 +265,9 @@ impl GaussNewton {
             // minimum is reached (the noisy case, where the residual never vanishes).
             if solved && mu == 0.0 {
                 let decrease = -(self.g.dot(&step) + 0.5 * step.dot(&(self.h * step)));
-                if decrease <= settings.decrease_tolerance * self.current.cost {
+                if decrease <= settings.decrease_tolerance * self.current.cost
+                    || self.insignificant(decrease, settings.residual_dof)
+                {
                     converged = true;
                     break;
                 }
@@ -279,7 +318,7 @@ impl GaussNewton {
         }
         self.residuals(obs, &mut outcome);
         if outcome.iterations == 0 {
-            self.build_normal(obs, settings.free);
+            self.build_normal(model, obs, settings.free);
         }
         outcome.at_limit = (0..NQ).any(|i| {
             let b = settings.bounds[i];
@@ -288,22 +327,31 @@ impl GaussNewton {
         outcome.bound_blocked = converged
             && outcome.at_limit
             && outcome.residual_max_m > settings.tolerance_m
-            && self.blocked_by_bounds(obs, prior, settings, q);
+            && self.blocked_by_bounds(model, obs, prior, settings, q);
         outcome.converged = converged && !outcome.bound_blocked;
         outcome
+    }
+
+    /// Whether a step whose model decrease is `decrease` is lost in the marker noise: its
+    /// squared length in units of the solution's standard deviation, 2·decrease / σ̂², is at most
+    /// [`SIGNIFICANT_STEP`], σ̂² = 2·(marker cost) / `dof` the residual variance per degree of
+    /// freedom (false without any).
+    fn insignificant(&self, decrease: f64, dof: usize) -> bool {
+        dof > 0 && decrease * dof as f64 <= SIGNIFICANT_STEP * self.current.marker_cost
     }
 
     /// Whether the Gauss-Newton step from `q` without bounds would lower the cost by more than
     /// [`BLOCKED_FRACTION`] of it (after a solve: `current` is the linearisation at `q`).
     fn blocked_by_bounds(
         &mut self,
+        model: &Model,
         obs: &Observations,
         prior: Option<&Prior>,
         settings: &Settings,
         q: &Q,
     ) -> bool {
-        self.build_normal(obs, settings.free);
-        self.build_subproblem(obs, prior, settings, q, 0.0);
+        self.build_normal(model, obs, settings.free);
+        self.build_subproblem(prior, settings, q, 0.0);
         for i in 0..NQ {
             if settings.free[i] {
                 self.lo[i] = f64::NEG_INFINITY;
@@ -366,12 +414,16 @@ impl GaussNewton {
         max
     }
 
-    /// JᵀJ over the visible rows and free columns, exploiting the zeros of J.
-    fn build_normal(&mut self, obs: &Observations, free: &[bool; NQ]) {
+    /// JᵀJ and the markers' gradient over the visible rows and free columns, exploiting the
+    /// zeros of J.
+    fn build_normal(&mut self, model: &Model, obs: &Observations, free: &[bool; NQ]) {
+        self.current.linearise(model, obs);
         let acc = &mut self.accumulator;
         for row in acc.iter_mut() {
             row.fill(0.0);
         }
+        let gradient = &mut self.marker_gradient;
+        gradient.fill(0.0);
         // Per marker: the free columns any of its three rows touches (its frame's ancestors),
         // gathered once, and each entry of the triangle updated once for the three rows.
         let mut nz = [0usize; NQ];
@@ -392,7 +444,9 @@ impl GaussNewton {
                     n += 1;
                 }
             }
+            let r = (self.current.pos[i] - obs.positions[i]) * w;
             for a in 0..n {
+                gradient[nz[a]] += vals[0][a] * r.x + vals[1][a] * r.y + vals[2][a] * r.z;
                 let target = &mut acc[nz[a]];
                 let (x, y, z) = (w * vals[0][a], w * vals[1][a], w * vals[2][a]);
                 for b in 0..=a {
@@ -410,28 +464,9 @@ impl GaussNewton {
     }
 
     /// H, g and the step bounds of the subproblem at `q` (after `build_normal`).
-    fn build_subproblem(
-        &mut self,
-        obs: &Observations,
-        prior: Option<&Prior>,
-        settings: &Settings,
-        q: &Q,
-        mu: f64,
-    ) {
+    fn build_subproblem(&mut self, prior: Option<&Prior>, settings: &Settings, q: &Q, mu: f64) {
         self.h = self.normal;
-        self.g.fill(0.0);
-        for i in 0..obs.points.len() {
-            if !obs.visible[i] {
-                continue;
-            }
-            let r = (self.current.pos[i] - obs.positions[i]) * obs.weights[i];
-            for c in 0..3 {
-                let row = &self.current.jac[3 * i + c];
-                for k in 0..NQ {
-                    self.g[k] += row[k] * r[c];
-                }
-            }
-        }
+        self.g = self.marker_gradient;
         if let Some(p) = prior {
             let d = SVector::<f64, NQ>::from(difference(q, p.target));
             self.h += p.weight;

@@ -34,7 +34,7 @@
 //! the same markers while the angles have moved by less than [`KEEP_ANGLE_RAD`] since it:
 //! [`Kept`] holds it for up to [`KEEP_USES`] uses.
 
-use nalgebra::{Matrix4, SMatrix, SVector, SymmetricEigen, Vector4};
+use nalgebra::{SMatrix, SVector, SymmetricEigen};
 
 use bip_model::{DIMS_START, NQ, Q, is_angle};
 
@@ -319,19 +319,10 @@ impl Observability {
         let null_floor = cfg.observability_threshold.max(rank_floor);
         let damped_floor = DAMPING_RANGE * lambda.max(0.0);
         if !self.many_weak
-            && let Some(smallest) = self.fast_smallest(trace)
-            && smallest[0] >= null_floor * null_floor
+            && let Some(smallest) = self.fast_smallest(trace, null_floor, damped_floor)
         {
             for (s, l) in out.smallest_singular.iter_mut().zip(smallest) {
                 *s = l.max(0.0).sqrt();
-            }
-            // The reported directions are all the damped ones unless the last of them is
-            // damped too (then the full path spans every one).
-            if out.smallest_singular[N_SINGULAR - 1] < damped_floor {
-                self.full(
-                    free, unknowns, rank_floor, null_floor, lambda, cfg, &mut out,
-                );
-                return out;
             }
             out.rank = unknowns as u32;
             for k in 0..N_SINGULAR {
@@ -351,9 +342,16 @@ impl Observability {
         out
     }
 
-    /// The three smallest eigenvalues by block inverse iteration from the previous basis, or
-    /// `None` (no basis, not positive definite, or not converged).
-    fn fast_smallest(&mut self, trace: f64) -> Option<[f64; N_SINGULAR]> {
+    /// The three smallest eigenvalues by block inverse iteration from the previous basis, when
+    /// they are all the analysis needs: every singular value above `null_floor` and the third
+    /// above `damped_floor` (else some direction is unobserved, or the damped ones may be more
+    /// than three: `None`, as without a basis, positive definiteness or convergence).
+    fn fast_smallest(
+        &mut self,
+        trace: f64,
+        null_floor: f64,
+        damped_floor: f64,
+    ) -> Option<[f64; N_SINGULAR]> {
         if !self.basis_valid {
             return None;
         }
@@ -362,14 +360,24 @@ impl Observability {
         for _ in 0..FAST_ITERATIONS {
             let w = chol.solve(&v);
             v = orthonormal(w)?;
-            let t: Matrix4<f64> = v.transpose() * self.scratch * v;
+            let sv = self.scratch * v;
+            let t: SMatrix<f64, BLOCK, BLOCK> = v.transpose() * sv;
             let ritz = SymmetricEigen::try_new(t, f64::EPSILON, 1000)?;
-            let mut order = [0, 1, 2, 3];
+            let mut order: [usize; BLOCK] = std::array::from_fn(|k| k);
             order.sort_unstable_by(|&a, &b| ritz.eigenvalues[a].total_cmp(&ritz.eigenvalues[b]));
-            let y = Matrix4::from_fn(|r, c| ritz.eigenvectors[(r, order[c])]);
-            v *= y;
             let lambda = order.map(|k| ritz.eigenvalues[k]);
-            let residual = self.scratch * v - v * Matrix4::from_diagonal(&Vector4::from(lambda));
+            // A Ritz value is at least the eigenvalue of its rank: below a floor already, the
+            // eigenvalue is too, converged or not.
+            if lambda[0] < null_floor * null_floor
+                || lambda[N_SINGULAR - 1] < damped_floor * damped_floor
+            {
+                return None;
+            }
+            let y = SMatrix::<f64, BLOCK, BLOCK>::from_fn(|r, c| ritz.eigenvectors[(r, order[c])]);
+            v *= y;
+            // S (v y) = (S v) y.
+            let residual =
+                sv * y - v * SMatrix::<f64, BLOCK, BLOCK>::from_diagonal(&SVector::from(lambda));
             let converged = (0..N_SINGULAR).all(|k| {
                 residual.column(k).norm() <= FAST_RESIDUAL * lambda[k].abs() + 1e-13 * trace
             });

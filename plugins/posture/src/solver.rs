@@ -1025,6 +1025,13 @@ impl Solver {
             step_tolerance: self.cfg.step_tolerance,
             decrease_tolerance: self.cfg.decrease_tolerance,
             step_fraction: self.cfg.step_fraction,
+            // Three rows a used marker, less the unknowns not held by the prior.
+            residual_dof: (3 * self.visible.iter().filter(|v| **v).count()).saturating_sub(
+                free.iter()
+                    .filter(|f| **f)
+                    .count()
+                    .saturating_sub(self.prior_directions as usize),
+            ),
         };
         let prior = (held > 0).then_some(&prior);
         let outcome = self.gn.solve(&self.model, &obs, prior, &settings, q);
