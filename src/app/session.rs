@@ -63,6 +63,9 @@ pub struct ReplayOptions {
     /// A built-in set or a set file; `None`: the subject's set, else detected from the labels.
     pub markers: Option<String>,
     pub subject: Option<Subject>,
+    /// Keep the subject's marker offsets as given (`--subject-offsets-as-given`): no segment's
+    /// markers placed again on the recording.
+    pub offsets_as_given: bool,
 }
 
 /// Where the playhead goes once the session on screen has frames (`view --at`): a time from its
@@ -459,7 +462,7 @@ pub fn resolve_replay(world: &mut World) {
     let plan = RecordingPlan {
         markers: options.markers,
         subject: options.subject,
-        offsets_as_given: false,
+        offsets_as_given: options.offsets_as_given,
         cfg: model.cfg,
     };
     let ready = match replay.frames.first() {

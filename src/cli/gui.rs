@@ -46,6 +46,10 @@ pub struct SolveOptions {
     /// set unless --markers names one). Without it, a recording calibrates itself.
     #[arg(long, value_name = "SUBJECT.ron")]
     pub subject: Option<PathBuf>,
+    /// A recording keeps the subject's marker offsets as given: the markers of segments whose
+    /// layout in it differs from the subject's are not placed again on it.
+    #[arg(long, requires = "subject")]
+    pub subject_offsets_as_given: bool,
     /// How the body dimensions q22..q25 are obtained.
     #[arg(long, value_enum, default_value_t)]
     pub dims: DimsArg,
@@ -411,7 +415,11 @@ pub fn view(a: ViewArgs) -> CliResult {
         Ok(crate::app::Launch::Replay {
             opened,
             model,
-            options: crate::app::session::ReplayOptions { markers, subject },
+            options: crate::app::session::ReplayOptions {
+                markers,
+                subject,
+                offsets_as_given: a.solve.subject_offsets_as_given,
+            },
             start_at: a.at.map(crate::app::session::StartAt::new).transpose()?,
             cfg,
             dynamics,

@@ -386,9 +386,15 @@ fn subject01_contacts_follow_its_force_plates() {
         (placed - given).abs() > 2e-4 && placed.max(given) < 0.01,
         "pelvis RMS {placed} m placed again, {given} m as given"
     );
-    let out = bipmirror(&["simulate", &walk, "--subject-offsets-as-given"]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("--subject"), "{err}");
+    // The window takes it too (the same plan as `solve`), and refuses it alone as they do.
+    for command in ["simulate", "view"] {
+        let out = bipmirror(&[command, &walk, "--subject-offsets-as-given"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains("--subject"),
+            "{command}: {err}"
+        );
+    }
     let out = bipmirror(&[
         "dynamics",
         "inverse",

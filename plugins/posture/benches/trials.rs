@@ -91,7 +91,7 @@ fn bench(c: &mut Criterion, t: &Trial) {
 }
 
 /// Repeats of each frame in [`distribution`].
-const REPEATS: usize = 5;
+const REPEATS: usize = 20;
 
 /// One pass over the trial: the distribution of the per-frame solve times, each frame's time
 /// the shortest of [`REPEATS`] solves from the same state (on a shared machine a single solve

@@ -25,7 +25,6 @@ use nalgebra::{SMatrix, SVector};
 use bip_model::{NQ, Q};
 
 use crate::angles::{difference, is_rotation, wrap, wrap_q};
-use crate::dot::dot;
 
 /// The ring buffer of recent fully observed postures.
 #[derive(Clone, Debug)]
@@ -38,8 +37,15 @@ pub struct History {
     step_s: f64,
     /// Which q entries are angles (the only ones compared: translations drift with walking).
     angles: [bool; NQ],
-    /// Each sample's angles alone, packed (`compared[..]` order), for the search.
-    packed: Vec<[f64; NQ]>,
+    /// The compared angles of every sample, by angle: angle a of slot k at `a · stride + k`
+    /// (the search runs down these columns, [`LANES`] samples at a time).
+    columns: Vec<f64>,
+    /// The capacity rounded up to whole blocks of [`LANES`].
+    stride: usize,
+    /// The search's workspace: the differences to the reference, in the same layout, and each
+    /// slot's cost.
+    differences: Vec<f64>,
+    costs: Vec<f64>,
     compared: Compared,
 }
 
@@ -91,6 +97,8 @@ pub struct Match {
     pub rms_rad: f64,
 }
 
+/// Samples whose costs the search forms together (in registers, down the angle columns).
+const LANES: usize = 8;
 /// Two samples further apart than this many steps are not interpolated between.
 const CONTIGUOUS_STEPS: f64 = 1.5;
 
@@ -99,6 +107,7 @@ impl History {
     /// that are angles.
     pub fn new(span_s: f64, step_s: f64, angles: [bool; NQ]) -> History {
         let capacity = ((span_s / step_s).ceil() as usize + 1).max(2);
+        let stride = capacity.div_ceil(LANES) * LANES;
         History {
             times: vec![0.0; capacity],
             postures: vec![[0.0; NQ]; capacity],
@@ -106,7 +115,10 @@ impl History {
             len: 0,
             step_s,
             angles,
-            packed: vec![[0.0; NQ]; capacity],
+            columns: vec![0.0; NQ * stride],
+            stride,
+            differences: vec![0.0; NQ * stride],
+            costs: vec![0.0; stride],
             compared: Compared::new(&angles),
         }
     }
@@ -153,7 +165,9 @@ impl History {
         let slot = (self.head + self.len) % capacity;
         self.times[slot] = t;
         self.postures[slot] = *q;
-        self.packed[slot] = self.compared.pack(q);
+        for (a, &i) in self.compared.index[..self.compared.m].iter().enumerate() {
+            self.columns[a * self.stride + slot] = q[i];
+        }
         if self.len < capacity {
             self.len += 1;
         } else {
@@ -175,18 +189,84 @@ impl History {
         &self.postures[self.slot(k)]
     }
 
-    /// Squared distance over the observed angles between sample `k` and the packed `reference`,
-    /// less its components along the unobserved `directions`.
-    fn cost(&self, k: usize, reference: &[f64; NQ], directions: &Directions) -> f64 {
-        let (sample, c) = (&self.packed[self.slot(k)], &self.compared);
-        let mut d = [0.0; NQ];
+    /// The squared distance over the observed angles between every sample and the packed
+    /// `reference`, less its components along the unobserved `directions`, into `costs` (by
+    /// slot: the first `len` are the samples').
+    fn search_costs(&mut self, reference: &[f64; NQ], directions: &Directions) {
+        let (stride, c) = (self.stride, &self.compared);
+        // Whole blocks: the slots past `len` are computed too, and not read.
+        let n = self.len.div_ceil(LANES) * LANES;
         for a in 0..c.m {
-            d[a] = sample[a] - reference[a];
+            let column = a * stride..a * stride + n;
+            for (d, v) in self.differences[column.clone()]
+                .iter_mut()
+                .zip(&self.columns[column])
+            {
+                *d = v - reference[a];
+            }
         }
         for &a in &c.wrapped[..c.n_wrapped] {
-            d[a] = wrap(d[a]);
+            for d in &mut self.differences[a * stride..a * stride + n] {
+                *d = wrap(*d);
+            }
         }
-        directions.observed_norm2(&d[..c.m])
+        let differences = &self.differences;
+        for k in (0..n).step_by(LANES) {
+            // The block of samples k..k + LANES of angle a.
+            let d = |a: usize| -> &[f64; LANES] {
+                differences[a * stride + k..a * stride + k + LANES]
+                    .try_into()
+                    .expect("a whole block")
+            };
+            let mut cost = [0.0; LANES];
+            match &directions.gram {
+                // Σ_a d_a (Σ_{b ≤ a} g_ab d_b).
+                Some(g) => {
+                    for a in 0..c.m {
+                        let mut y = [0.0; LANES];
+                        for (b, &w) in g[a][..=a].iter().enumerate() {
+                            let db = d(b);
+                            for l in 0..LANES {
+                                y[l] += w * db[l];
+                            }
+                        }
+                        let da = d(a);
+                        for l in 0..LANES {
+                            cost[l] += y[l] * da[l];
+                        }
+                    }
+                }
+                // ‖d‖² − Σ_j (r_j · d)².
+                None => {
+                    for a in 0..c.m {
+                        let da = d(a);
+                        for l in 0..LANES {
+                            cost[l] += da[l] * da[l];
+                        }
+                    }
+                    for row in &directions.rows[..directions.n] {
+                        let mut y = [0.0; LANES];
+                        for (a, &w) in row[..c.m].iter().enumerate() {
+                            let da = d(a);
+                            for l in 0..LANES {
+                                y[l] += w * da[l];
+                            }
+                        }
+                        for l in 0..LANES {
+                            cost[l] -= y[l] * y[l];
+                        }
+                    }
+                }
+            }
+            for (out, v) in self.costs[k..k + LANES].iter_mut().zip(cost) {
+                *out = v.max(0.0);
+            }
+        }
+    }
+
+    /// The cost of the k-th sample, oldest first, of the last [`History::search_costs`].
+    fn cost(&self, k: usize) -> f64 {
+        self.costs[self.slot(k)]
     }
 
     /// `a − b` over the angle entries (zero elsewhere; pelvis rotations wrapped).
@@ -205,7 +285,7 @@ impl History {
     /// `basis`, orthonormal) toward the matched posture. `None` (and `target` untouched) when
     /// nothing in the history is within `tolerance_rad` RMS over the observed angles.
     pub fn matched_target(
-        &self,
+        &mut self,
         prediction: &Q,
         basis: &SMatrix<f64, NQ, NQ>,
         n: usize,
@@ -220,10 +300,10 @@ impl History {
             return None;
         }
         let directions = Directions::new(&self.compared, basis, n);
-        let reference = self.compared.pack(prediction);
+        self.search_costs(&self.compared.pack(prediction), &directions);
         let (mut best, mut best_cost) = (0, f64::INFINITY);
         for k in 0..self.len {
-            let c = self.cost(k, &reference, &directions);
+            let c = self.cost(k);
             if c < best_cost {
                 best = k;
                 best_cost = c;
@@ -244,8 +324,7 @@ impl History {
             && contiguous(best - 1, best)
             && contiguous(best, best + 1)
         {
-            let c0 = self.cost(best - 1, &reference, &directions);
-            let c2 = self.cost(best + 1, &reference, &directions);
+            let (c0, c2) = (self.cost(best - 1), self.cost(best + 1));
             let curvature = c0 - 2.0 * best_cost + c2;
             if curvature > 0.0 {
                 let s = (0.5 * (c0 - c2) / curvature).clamp(-0.5, 0.5);
@@ -397,24 +476,5 @@ impl Directions {
             g
         });
         Directions { rows, n, gram }
-    }
-
-    /// ‖d‖² less the squares of its components along the directions, for the packed angle
-    /// differences `d` (non-negative).
-    fn observed_norm2(&self, d: &[f64]) -> f64 {
-        let c = match &self.gram {
-            Some(g) => (0..d.len())
-                .map(|a| d[a] * dot(&g[a][..=a], &d[..=a]))
-                .sum(),
-            None => {
-                let mut c = dot(d, d);
-                for row in &self.rows[..self.n] {
-                    let p = dot(&row[..d.len()], d);
-                    c -= p * p;
-                }
-                c
-            }
-        };
-        c.max(0.0)
     }
 }
