@@ -140,11 +140,15 @@ impl<const N: usize> BoxQp<N> {
         // `chol` is the factor of the free block in `free`'s order, every pivot positive: it
         // is then updated as variables leave or join the free set.
         let mut factored = false;
+        // `grad` is the gradient at `x` (computed above, and after each full step).
+        let mut grad_at_x = true;
         for iteration in 1..=self.max_iterations {
             if !factored {
                 factored = self.factor_free(h);
             }
-            self.gradient(h, g, x);
+            if !grad_at_x {
+                self.gradient(h, g, x);
+            }
             // Newton step on the independent free variables.
             for a in 0..self.nfree {
                 self.rhs[a] = -self.grad[self.free[a]];
@@ -155,6 +159,7 @@ impl<const N: usize> BoxQp<N> {
                 self.step[self.free[a]] = self.rhs[a];
             }
             if let Some(a) = self.block_along_step(lo, hi, x, 1.0) {
+                grad_at_x = false;
                 if factored {
                     self.remove_free(a);
                 }
@@ -163,8 +168,10 @@ impl<const N: usize> BoxQp<N> {
             // x + step is feasible: move there.
             *x += self.step;
             self.gradient(h, g, x);
+            grad_at_x = true;
             if let Some(a) = self.inconsistent_dependent(gtol) {
                 self.null_direction(h, a);
+                grad_at_x = false;
                 if self.block_along_step(lo, hi, x, f64::INFINITY).is_none() {
                     return Err(QpError::Unbounded {
                         index: self.free[a],
