@@ -273,7 +273,8 @@ impl<const N: usize> BoxQp<N> {
         }
         for c in a..m - 1 {
             let (x, y) = (self.chol[c][c], self.chol[c][c + 1]);
-            let r = x.hypot(y);
+            // (Entries of a Cholesky factor: no overflow for `hypot` to guard against.)
+            let r = (x * x + y * y).sqrt();
             let (cos, sin) = (x / r, y / r);
             for row in &mut self.chol[c..m - 1] {
                 let (u, v) = (row[c], row[c + 1]);
@@ -317,12 +318,14 @@ impl<const N: usize> BoxQp<N> {
         for a in 0..n {
             z[a] = (z[a] - dot(&self.chol[a][..a], &z[..a])) * self.inv_diag[a];
         }
+        // Lᵀ by rows of L: each unknown found is taken out of the ones above it at once (the
+        // factor's rows are contiguous, its columns are not).
         for a in (0..n).rev() {
-            let mut s = z[a];
-            for c in a + 1..n {
-                s -= self.chol[c][a] * z[c];
+            z[a] *= self.inv_diag[a];
+            let za = z[a];
+            for (zb, l) in z[..a].iter_mut().zip(&self.chol[a][..a]) {
+                *zb -= l * za;
             }
-            z[a] = s * self.inv_diag[a];
         }
     }
 
