@@ -90,37 +90,47 @@ fn bench(c: &mut Criterion, t: &Trial) {
     });
 }
 
-/// Repeats of each frame in [`distribution`].
-const REPEATS: usize = 20;
+/// Passes over the trial in [`distribution`], and repeats of each frame within a pass.
+const PASSES: usize = 4;
+const REPEATS: usize = 5;
 
-/// One pass over the trial: the distribution of the per-frame solve times, each frame's time
-/// the shortest of [`REPEATS`] solves from the same state (on a shared machine a single solve
-/// is often preempted: the raw times are printed too).
+/// The distribution of the per-frame solve times: each frame's time the shortest of
+/// [`REPEATS`] solves from the same state in each of [`PASSES`] passes over the trial (the
+/// solver is deterministic: a frame starts from the same state in every pass). On a shared
+/// machine a single solve is often preempted, and a slow spell of seconds spoils every repeat
+/// of the frames it falls on; passes a few seconds apart leave each frame some quiet ones. The
+/// raw times of the first pass are printed too.
 fn distribution(t: &Trial) {
-    let mut solver = t.solver.clone();
-    let mut times = Vec::with_capacity(t.frames.len());
+    let mut times = vec![f64::INFINITY; t.frames.len()];
     let mut raw = Vec::with_capacity(t.frames.len());
-    let mut slowest = Vec::with_capacity(t.frames.len());
-    let (mut iterations, mut outliers, mut restarted) = (0u64, 0u64, 0u64);
-    for f in &t.frames {
-        let mut best = f64::INFINITY;
-        for _ in 1..REPEATS {
-            let mut again = solver.clone();
-            best = best.min(again.solve(f).report.solve_time_us);
+    let mut reports = Vec::with_capacity(t.frames.len());
+    for pass in 0..PASSES {
+        let mut solver = t.solver.clone();
+        for (k, f) in t.frames.iter().enumerate() {
+            for _ in 1..REPEATS {
+                let mut again = solver.clone();
+                times[k] = times[k].min(again.solve(f).report.solve_time_us);
+            }
+            let p = solver.solve(f);
+            times[k] = times[k].min(p.report.solve_time_us);
+            if pass == 0 {
+                raw.push(p.report.solve_time_us);
+                reports.push(p.report);
+            }
         }
-        let p = solver.solve(f);
-        raw.push(p.report.solve_time_us);
-        times.push(best.min(p.report.solve_time_us));
-        slowest.push((best.min(p.report.solve_time_us), slowest.len(), p.report));
-        iterations += u64::from(p.report.iterations);
-        outliers += u64::from(p.report.outliers);
-        restarted += u64::from(p.report.flags.contains(PostureFlags::RESTARTED));
     }
+    let mut slowest: Vec<_> = times.iter().copied().zip(0..).zip(&reports).collect();
+    let iterations: u64 = reports.iter().map(|r| u64::from(r.iterations)).sum();
+    let outliers: u64 = reports.iter().map(|r| u64::from(r.outliers)).sum();
+    let restarted = reports
+        .iter()
+        .filter(|r| r.flags.contains(PostureFlags::RESTARTED))
+        .count();
     times.sort_by(f64::total_cmp);
     raw.sort_by(f64::total_cmp);
     let at = |v: &[f64], p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
     println!(
-        "{}: {} frames, {} markers, solve time (best of {REPEATS}) median {:.1} µs, p99 {:.1} µs, max {:.1} µs (single solve: median {:.1}, p99 {:.1}, max {:.1} µs); {:.2} iterations/frame, {} outliers dropped, {} frames restarted",
+        "{}: {} frames, {} markers, solve time (best of {REPEATS} in each of {PASSES} passes) median {:.1} µs, p99 {:.1} µs, max {:.1} µs (single solve: median {:.1}, p99 {:.1}, max {:.1} µs); {:.2} iterations/frame, {} outliers dropped, {} frames restarted",
         t.name,
         times.len(),
         t.solver.marker_set().len(),
@@ -135,9 +145,9 @@ fn distribution(t: &Trial) {
         restarted
     );
     // The frames at or above the p99 (on 142–151 frames, the two slowest).
-    slowest.sort_by(|a, b| b.0.total_cmp(&a.0));
+    slowest.sort_by(|a, b| b.0.0.total_cmp(&a.0.0));
     let tail = slowest.len() + 1 - ((0.99 * slowest.len() as f64).ceil() as usize).max(1);
-    for (us, k, r) in slowest.iter().take(tail) {
+    for ((us, k), r) in slowest.iter().take(tail) {
         println!(
             "  frame {k}: {us:.1} µs, {} iterations, {} markers, {} unobserved + {} damped directions, flags {:#b}",
             r.iterations, r.markers_used, r.null_directions, r.damped_directions, r.flags.0
