@@ -271,13 +271,8 @@ impl History {
 
     /// `a − b` over the angle entries (zero elsewhere; pelvis rotations wrapped).
     fn angle_difference(&self, a: &Q, b: &Q) -> SVector<f64, NQ> {
-        SVector::from_fn(|i, _| {
-            if self.angles[i] {
-                angle_delta(i, a, b)
-            } else {
-                0.0
-            }
-        })
+        let d = difference(a, b);
+        SVector::from_fn(|i, _| if self.angles[i] { d[i] } else { 0.0 })
     }
 
     /// Matches `prediction` against the history along the observed directions and writes into
@@ -435,12 +430,6 @@ mod tests {
                 .is_none()
         );
     }
-}
-
-/// `a[i] − b[i]`, wrapped for a pelvis rotation.
-fn angle_delta(i: usize, a: &Q, b: &Q) -> f64 {
-    let d = a[i] - b[i];
-    if is_rotation(i) { wrap(d) } else { d }
 }
 
 /// The unobserved directions of a match over the angles it compares, packed: the search's

@@ -942,13 +942,16 @@ impl Solver {
     /// Updates the running estimate of the marker noise with the residuals of a solved frame:
     /// Σr² over the degrees of freedom of the fit (3 per marker, less the observed unknowns).
     fn update_noise(&mut self, t: f64, outcome: &Outcome, a: &Analysis) {
-        let rows = 3 * outcome.markers_used;
-        let fitted = a.unknowns.saturating_sub(a.null_directions);
-        if rows <= fitted || !t.is_finite() {
+        let dof = residual_dof(
+            outcome.markers_used as usize,
+            a.unknowns as usize,
+            a.null_directions as usize,
+        );
+        if dof == 0 || !t.is_finite() {
             return;
         }
         let sum2 = outcome.residual_rms_m.powi(2) * outcome.markers_used as f64;
-        let sample = sum2 / (rows - fitted) as f64;
+        let sample = sum2 / dof as f64;
         if !sample.is_finite() {
             return;
         }
@@ -1025,12 +1028,10 @@ impl Solver {
             step_tolerance: self.cfg.step_tolerance,
             decrease_tolerance: self.cfg.decrease_tolerance,
             step_fraction: self.cfg.step_fraction,
-            // Three rows a used marker, less the unknowns not held by the prior.
-            residual_dof: (3 * self.visible.iter().filter(|v| **v).count()).saturating_sub(
-                free.iter()
-                    .filter(|f| **f)
-                    .count()
-                    .saturating_sub(self.prior_directions as usize),
+            residual_dof: residual_dof(
+                self.visible.iter().filter(|v| **v).count(),
+                free.iter().filter(|f| **f).count(),
+                self.prior_directions as usize,
             ),
         };
         let prior = (held > 0).then_some(&prior);
@@ -1140,4 +1141,10 @@ impl Solver {
             }
         }
     }
+}
+
+/// Degrees of freedom `markers` leave to their residual: three rows each, less the `unknowns`
+/// not `unobserved` (those the prior holds instead); 0 when they do not outnumber them.
+fn residual_dof(markers: usize, unknowns: usize, unobserved: usize) -> usize {
+    (3 * markers).saturating_sub(unknowns.saturating_sub(unobserved))
 }
